@@ -1,0 +1,206 @@
+"""Validated configuration objects for fitting (frozen dataclasses, hashable: usable as static
+arguments of ``jax.jit``), and a strict loader from nested dicts / YAML.
+
+Dataclasses rather than a validation library: the configs are small, must be hashable for jit,
+and the errors we want (the key path and the allowed values) take a few lines here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+from .lstsq import LS_MODES
+from .membership import MEMBERSHIPS
+from .model import TYPE_REDUCTIONS
+from .polynomial import MAX_DEGREE
+
+OPTIMIZERS = ("adam", "adamw", "sgd")
+LOSSES = ("mse", "huber")
+PARAM_GROUPS = ("centres", "spreads", "consequents", "type_reduction")
+
+
+def _check(cond: bool, path: str, msg: str) -> None:
+    if not cond:
+        raise ValueError(f"{path}: {msg}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ClusteringConfig:
+    """Rule structure. ``n_rules=None``: subtractive clustering (Chiu 1994) chooses the count."""
+
+    n_rules: int | None = None
+    radius: float = 0.5  # subtractive cluster radius, in the unit hypercube of the data
+    squash: float = 1.25
+    accept_ratio: float = 0.5
+    reject_ratio: float = 0.15
+    max_rules: int = 12
+    fcm_m: float = 2.0
+    fcm_tol: float = 1e-4
+    fcm_max_iter: int = 100
+    spread_scale: float = 1.0  # Gaussian width = spread_scale * FCM membership-weighted std
+    uncertainty: float = 0.2  # IT2 footprint: relative std increment / mean shift
+
+    def validate(self, path: str = "clustering") -> None:
+        _check(self.n_rules is None or 1 <= self.n_rules <= 256, f"{path}.n_rules",
+               f"must be null or in 1..256, got {self.n_rules}")
+        _check(0 < self.radius <= 2, f"{path}.radius", f"must be in (0, 2], got {self.radius}")
+        _check(self.squash > 0, f"{path}.squash", f"must be > 0, got {self.squash}")
+        _check(0 < self.reject_ratio <= self.accept_ratio <= 1, f"{path}.accept_ratio",
+               f"need 0 < reject_ratio <= accept_ratio <= 1, got {self.reject_ratio}, {self.accept_ratio}")
+        _check(1 <= self.max_rules <= 256, f"{path}.max_rules", f"must be in 1..256, got {self.max_rules}")
+        _check(self.fcm_m > 1, f"{path}.fcm_m", f"must be > 1, got {self.fcm_m}")
+        _check(self.fcm_tol > 0, f"{path}.fcm_tol", f"must be > 0, got {self.fcm_tol}")
+        _check(self.fcm_max_iter >= 1, f"{path}.fcm_max_iter", f"must be >= 1, got {self.fcm_max_iter}")
+        _check(self.spread_scale > 0, f"{path}.spread_scale", f"must be > 0, got {self.spread_scale}")
+        _check(0 <= self.uncertainty < 1, f"{path}.uncertainty", f"must be in [0, 1), got {self.uncertainty}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    membership: str = "gauss_std"
+    degree: int = 1
+    type_reduction: str = "b_weighted"
+    b_per_output: bool = False
+
+    def validate(self, path: str = "model") -> None:
+        _check(self.membership in MEMBERSHIPS, f"{path}.membership",
+               f"must be one of {MEMBERSHIPS}, got {self.membership!r}")
+        _check(0 <= self.degree <= MAX_DEGREE, f"{path}.degree",
+               f"must be in 0..{MAX_DEGREE}, got {self.degree}")
+        _check(self.type_reduction in TYPE_REDUCTIONS, f"{path}.type_reduction",
+               f"must be one of {TYPE_REDUCTIONS}, got {self.type_reduction!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class LstsqConfig:
+    mode: str = "local"
+    ridge: float = 1e-6
+    huber_delta: float | None = 1.345
+    irls_iters: int = 3
+
+    def validate(self, path: str = "lstsq") -> None:
+        _check(self.mode in LS_MODES, f"{path}.mode", f"must be one of {LS_MODES}, got {self.mode!r}")
+        _check(self.ridge > 0, f"{path}.ridge", f"must be > 0 (it keeps the systems solvable), got {self.ridge}")
+        _check(self.huber_delta is None or self.huber_delta > 0, f"{path}.huber_delta",
+               f"must be null or > 0, got {self.huber_delta}")
+        _check(0 <= self.irls_iters <= 50, f"{path}.irls_iters", f"must be in 0..50, got {self.irls_iters}")
+
+
+@dataclasses.dataclass(frozen=True)
+class FinetuneConfig:
+    """Gradient fine-tuning after the LS initialisation (``epochs=0`` switches it off)."""
+
+    epochs: int = 300
+    learning_rate: float = 3e-3
+    optimizer: str = "adam"
+    loss: str = "mse"
+    huber_delta: float = 1.0  # in units of the output scale, for loss="huber"
+    batch_size: int | None = None  # None: full batch
+    val_fraction: float = 0.2  # random validation split when no val_weights are given
+    patience: int = 30
+    freeze: tuple[str, ...] = ()
+
+    def validate(self, path: str = "finetune") -> None:
+        _check(self.epochs >= 0, f"{path}.epochs", f"must be >= 0, got {self.epochs}")
+        _check(self.learning_rate > 0, f"{path}.learning_rate", f"must be > 0, got {self.learning_rate}")
+        _check(self.optimizer in OPTIMIZERS, f"{path}.optimizer",
+               f"must be one of {OPTIMIZERS}, got {self.optimizer!r}")
+        _check(self.loss in LOSSES, f"{path}.loss", f"must be one of {LOSSES}, got {self.loss!r}")
+        _check(self.huber_delta > 0, f"{path}.huber_delta", f"must be > 0, got {self.huber_delta}")
+        _check(self.batch_size is None or self.batch_size >= 1, f"{path}.batch_size",
+               f"must be null or >= 1, got {self.batch_size}")
+        _check(0 <= self.val_fraction < 1, f"{path}.val_fraction", f"must be in [0, 1), got {self.val_fraction}")
+        _check(self.patience >= 1, f"{path}.patience", f"must be >= 1, got {self.patience}")
+        for g in self.freeze:
+            _check(g in PARAM_GROUPS, f"{path}.freeze", f"unknown group {g!r}; allowed: {PARAM_GROUPS}")
+
+
+@dataclasses.dataclass(frozen=True)
+class FitConfig:
+    """Everything :func:`fuzzyjax.fit` needs. The defaults are tuned on smooth regression and
+    system-identification problems (see README, "Defaults")."""
+
+    clustering: ClusteringConfig = ClusteringConfig()
+    model: ModelConfig = ModelConfig()
+    lstsq: LstsqConfig = LstsqConfig()
+    finetune: FinetuneConfig = FinetuneConfig()
+
+    def validate(self, path: str = "") -> "FitConfig":
+        prefix = f"{path}." if path else ""
+        for f in dataclasses.fields(self):
+            getattr(self, f.name).validate(prefix + f.name)
+        return self
+
+
+def _convert(tp: Any, value: Any, path: str) -> Any:
+    """Check/convert one YAML value against a dataclass field type, naming ``path`` on error."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, path)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None:
+            _check(type(None) in args, path, "must not be null")
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _convert(inner[0], value, path)
+    if origin is tuple:
+        _check(isinstance(value, (list, tuple)), path, f"must be a list, got {type(value).__name__}")
+        (item,) = {a for a in typing.get_args(tp) if a is not Ellipsis}
+        return tuple(_convert(item, v, f"{path}[{i}]") for i, v in enumerate(value))
+    if tp is float:
+        _check(isinstance(value, (int, float)) and not isinstance(value, bool), path,
+               f"must be a number, got {value!r}")
+        return float(value)
+    if tp is int or tp is bool or tp is str:
+        ok = isinstance(value, tp) and (tp is bool or not isinstance(value, bool))
+        _check(ok, path, f"must be {tp.__name__}, got {value!r}")
+        return value
+    raise TypeError(f"{path}: unsupported field type {tp!r}")
+
+
+def from_dict(cls, data: Any, path: str = ""):
+    """Build the dataclass ``cls`` from a nested dict, refusing unknown keys and wrong types.
+
+    Every error is a ``ValueError`` whose message starts with the dotted key path.
+    """
+    where = path or "<root>"
+    if data is None:
+        data = {}
+    _check(isinstance(data, dict), where, f"must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    _check(not unknown, where, f"unknown key(s) {unknown}; allowed: {sorted(names)}")
+    kwargs = {k: _convert(hints[k], v, f"{path}.{k}" if path else k) for k, v in data.items()}
+    obj = cls(**kwargs)
+    if hasattr(obj, "validate"):
+        obj.validate(path) if path else obj.validate()
+    return obj
+
+
+def to_dict(obj) -> dict:
+    """Plain nested dict of a config dataclass (tuples as lists), for YAML/JSON output."""
+    def plain(v):
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
+    return plain(dataclasses.asdict(obj))
+
+
+def load_yaml(path: str | Path) -> dict:
+    """Read a YAML mapping; a missing file or a syntax error is a ``ValueError`` naming the file."""
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{p}: config file not found")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"{p}: not valid YAML ({err})") from None
+    return {} if data is None else data

@@ -1,0 +1,204 @@
+"""The public fit: rule structure -> robust LS initialisation -> gradient fine-tuning.
+
+:func:`fit_rules` is the jit boundary and is pure in every array argument, so a sweep over data
+sets, training fractions and seeds with equal shapes is one ``jax.vmap`` of it over ``weights``,
+``val_weights`` and ``key`` (see :mod:`fuzzyjax.sweep`). Only the choice of the rule count
+(subtractive clustering, :func:`initial_centres`) runs outside jit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import warnings
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import clustering, lstsq
+from .config import FitConfig
+from .model import Params, Scaler, init_params, normalized_firing_one
+from .polynomial import consequent_features, n_monomials
+from .train import Batch, TrainState, finetune
+
+
+class FitInfo(NamedTuple):
+    """Diagnostics of one fit: ``effective_samples (R,)`` firing-weighted training samples per
+    rule, ``n_coefficients`` per rule and output, the final :class:`TrainState` (loss history,
+    best validation loss) or ``None`` without fine-tuning, and the LS-only parameters."""
+
+    effective_samples: jax.Array
+    n_coefficients: int
+    train_state: TrainState | None
+    ls_params: Params
+
+
+def _weighted_rms(a, w):
+    return jnp.sqrt(jnp.sum(w[:, None] * jnp.square(a), 0) / jnp.sum(w))
+
+
+def _safe_scale(s, ref):
+    # a constant column carries no information: leave it unscaled instead of dividing by ~0
+    tiny = 1e-6 * (1.0 + ref)
+    return jnp.where(s > tiny, s, 1.0)
+
+
+def fit_scaler(z, u, y, w) -> Scaler:
+    """Weighted standardisation of ``z`` (mean/std) and RMS scaling of ``u`` and ``y``."""
+    mean = jnp.sum(w[:, None] * z, 0) / jnp.sum(w)
+    std = _weighted_rms(z - mean, w)
+    u_rms, y_rms = _weighted_rms(u, w), _weighted_rms(y, w)
+    return Scaler(
+        z_mean=mean,
+        z_scale=_safe_scale(std, jnp.abs(mean)),
+        u_scale=_safe_scale(u_rms, 0.0),
+        y_scale=_safe_scale(y_rms, 0.0),
+    )
+
+
+def initial_centres(z, weights, config: FitConfig, key) -> np.ndarray:
+    """Initial rule centres ``(R, d)`` in standardised premise units (runs outside jit).
+
+    With ``clustering.n_rules`` unset, subtractive clustering picks the count (capped at
+    ``max_rules``); otherwise ``n_rules`` centres are drawn by weighted sampling from the data,
+    which fuzzy c-means then refines inside :func:`fit_rules`.
+    """
+    c = config.clustering
+    z = jnp.asarray(z)
+    w = jnp.asarray(weights)
+    scaler = fit_scaler(z, z[:, :1], z[:, :1], w)
+    z_std = np.asarray((z - scaler.z_mean) / scaler.z_scale)
+    if c.n_rules is None:
+        seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
+        return np.asarray(clustering.subtractive(
+            z_std, c.radius, squash=c.squash, accept_ratio=c.accept_ratio,
+            reject_ratio=c.reject_ratio, max_clusters=c.max_rules, weights=np.asarray(w), seed=seed))
+    p = np.asarray(w, np.float64)
+    idx = np.random.default_rng(int(jax.random.randint(key, (), 0, 2**31 - 1))).choice(
+        z_std.shape[0], size=c.n_rules, replace=False, p=p / p.sum())
+    return z_std[idx]
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig) -> tuple[Params, FitInfo]:
+    """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
+
+    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)``; ``weights, val_weights: (N,)`` training and
+    validation sample weights (validation ones may be all zero: then a random
+    ``finetune.val_fraction`` of the training weight is held out); ``centres0: (R, d)``
+    standardised initial centres from :func:`initial_centres`. Returns ``(params, info)``.
+    """
+    c, mc, lc, fc = config.clustering, config.model, config.lstsq, config.finetune
+    k_val, k_train = jax.random.split(key)
+    all_w = weights + val_weights
+    scaler = fit_scaler(z, u, y, all_w)
+    z_std = (z - scaler.z_mean) / scaler.z_scale
+
+    centres, memb = clustering.fuzzy_cmeans(z_std, centres0.shape[0], c.fcm_m, tol=c.fcm_tol,
+                                            max_iter=c.fcm_max_iter, init=centres0, weights=all_w)
+    spread = c.spread_scale * clustering.cluster_spreads(z_std, centres, memb, c.fcm_m, weights=all_w)
+    if mc.membership == "gauss_std":
+        sigma, unc = spread * (1.0 - c.uncertainty), 2.0 * c.uncertainty * spread
+    else:
+        sigma, unc = spread, c.uncertainty * spread
+
+    if fc.epochs > 0 and fc.val_fraction > 0:
+        # hold out part of the training weight when the caller gave no validation set
+        held = jax.random.uniform(k_val, weights.shape) < fc.val_fraction
+        use_split = jnp.sum(val_weights) == 0
+        train_w = jnp.where(use_split & held, 0.0, weights)
+        val_w = jnp.where(use_split, jnp.where(held, weights, 0.0), val_weights)
+    else:
+        train_w, val_w = weights, val_weights
+
+    k = n_monomials(z.shape[1], mc.degree) * u.shape[1]
+    theta0 = jnp.zeros((centres.shape[0], y.shape[1], k), z.dtype)
+    params = init_params(centres, sigma, unc, theta0, scaler, membership_kind=mc.membership,
+                         degree=mc.degree, type_reduction=mc.type_reduction, b_per_output=mc.b_per_output)
+    firing = jax.vmap(normalized_firing_one, in_axes=(None, 0))(params, z)
+    u_std = u / scaler.u_scale
+    feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, mc.degree)
+    theta = lstsq.fit_rule_coefficients(feats, y / scaler.y_scale, firing, train_w, mode=lc.mode,
+                                        ridge=lc.ridge, huber_delta=lc.huber_delta, iters=lc.irls_iters)
+    ls_params = dataclasses.replace(params, theta=theta)
+    info = dict(effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params)
+    if fc.epochs == 0:
+        return ls_params, FitInfo(train_state=None, **info)
+    state = finetune(ls_params, Batch(z, u, y, train_w, val_w), k_train, fc)
+    return state.best_params, FitInfo(train_state=state, **info)
+
+
+def _as_key(key):
+    if isinstance(key, (int, np.integer)):
+        return jax.random.key(int(key))
+    return key
+
+
+def check_data(z, y, u=None, weights=None, val_weights=None, dtype=None):
+    """Validate the arrays of :func:`fit`; returns them as JAX arrays ``(z, y, u, w, val_w)``.
+
+    ``y`` may be ``(N,)`` (one output) or ``(N, m)``; ``u=None`` means ``u = 1``.
+    """
+    dtype = dtype or jnp.result_type(float)
+    z = jnp.asarray(z, dtype)
+    if z.ndim != 2 or z.shape[0] == 0 or z.shape[1] == 0:
+        raise ValueError(f"z: must be a non-empty 2-D array (N, d), got shape {z.shape}")
+    n = z.shape[0]
+    y = jnp.asarray(y, dtype)
+    if y.ndim == 1:
+        y = y[:, None]
+    if y.ndim != 2 or y.shape[0] != n:
+        raise ValueError(f"y: must be (N,) or (N, m) with N = {n} (rows of z), got shape {y.shape}")
+    u = jnp.ones((n, 1), dtype) if u is None else jnp.asarray(u, dtype)
+    if u.ndim != 2 or u.shape[0] != n:
+        raise ValueError(f"u: must be (N, q) with N = {n} (rows of z), got shape {u.shape}")
+    ws = []
+    for name, w in (("weights", weights), ("val_weights", val_weights)):
+        if w is None:
+            w = jnp.ones(n, dtype) if name == "weights" else jnp.zeros(n, dtype)
+        w = jnp.asarray(w, dtype)
+        if w.shape != (n,):
+            raise ValueError(f"{name}: must have shape ({n},), got {w.shape}")
+        ws.append(w)
+    for name, a in (("z", z), ("y", y), ("u", u), ("weights", ws[0]), ("val_weights", ws[1])):
+        if not bool(jnp.all(jnp.isfinite(a))):
+            raise ValueError(f"{name}: contains NaN or inf")
+    for name, w in zip(("weights", "val_weights"), ws):
+        if bool(jnp.any(w < 0)):
+            raise ValueError(f"{name}: must be nonnegative")
+    if not bool(jnp.any(ws[0] > 0)):
+        raise ValueError("weights: the selection is empty (all training weights are zero)")
+    return z, y, u, ws[0], ws[1]
+
+
+def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weights=None,
+        key=0, return_info: bool = False):
+    """Fit an IT2 polynomial fuzzy model: clustering, robust LS initialisation, fine-tuning.
+
+    ``z: (N, d)`` premises, ``y: (N,)`` or ``(N, m)`` targets, ``u: (N, q)`` signal vector
+    (``None``: ``u = 1``, plain polynomial fuzzy regression; see :func:`dynamics_inputs` for the
+    paper's dynamics model). ``weights: (N,)`` selects / weights training samples (0 excludes);
+    ``val_weights: (N,)`` an explicit validation set for early stopping. ``key``: a PRNG key or
+    an int seed. Returns :class:`Params` (and :class:`FitInfo` if ``return_info``).
+    """
+    config = (config or FitConfig()).validate()
+    z, y, u, w, vw = check_data(z, y, u, weights, val_weights)
+    n_active = int(jnp.sum((w + vw) > 0))
+    n_rules = config.clustering.n_rules
+    if n_rules is not None and n_rules > n_active:
+        raise ValueError(f"clustering.n_rules: {n_rules} rules need at least as many selected samples, got {n_active}")
+    key = _as_key(key)
+    k_struct, k_fit = jax.random.split(key)
+    centres0 = jnp.asarray(initial_centres(z, w + vw, config, k_struct), z.dtype)
+    params, info = fit_rules(z, y, u, w, vw, centres0, k_fit, config)
+    few = np.asarray(info.effective_samples)
+    need = info.n_coefficients * (1 if config.lstsq.mode == "local" else params.n_rules)
+    have = few.min() if config.lstsq.mode == "local" else few.sum()
+    if have < need:
+        warnings.warn(
+            f"too few training samples for the consequents: {have:.1f} (firing-weighted) against "
+            f"{need} coefficients per output; the ridge term (lstsq.ridge) decides the solution. "
+            "Use fewer rules, a lower degree or more data.", stacklevel=2)
+    return (params, info) if return_info else params

@@ -1,0 +1,99 @@
+"""Type-1 and interval type-2 Gaussian membership functions.
+
+Everything is computed in log space: a rule's firing strength is a product of memberships over
+up to ``3n`` premise dimensions, which underflows float32 far from the centres; sums of log
+memberships do not. Each function handles one scalar or broadcasts element-wise.
+
+The IT2 functions return ``(log_lower, log_upper)`` with ``log_lower <= log_upper <= 0`` for *any*
+parameter values (spreads enter through their absolute value, floored at ``MIN_SPREAD``), so a gradient step on
+raw parameters can never break ``0 <= lower <= upper <= 1``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+MIN_SPREAD = 1e-3  # in standardised units: keeps 1/sigma finite
+
+
+def positive(raw: jax.Array) -> jax.Array:
+    """Map an unconstrained parameter to a spread ``> MIN_SPREAD`` (softplus)."""
+    return jax.nn.softplus(raw) + MIN_SPREAD
+
+
+def positive_inverse(value: jax.Array) -> jax.Array:
+    """Inverse of :func:`positive`; ``value`` must exceed ``MIN_SPREAD``."""
+    s = jnp.maximum(value - MIN_SPREAD, 1e-12)
+    # log(expm1(s)) written so that it does not overflow for large s
+    return s + jnp.log(-jnp.expm1(-s))
+
+
+def _spread(sigma: jax.Array) -> jax.Array:
+    # identity on spreads produced by `positive`; guards hand-written or negative values
+    return jnp.maximum(jnp.abs(sigma), MIN_SPREAD)
+
+
+def log_gaussian(x: jax.Array, mean: jax.Array, sigma: jax.Array) -> jax.Array:
+    """Log of the type-1 Gaussian membership ``exp(-(x-mean)^2 / (2 sigma^2))``."""
+    return -0.5 * jnp.square((x - mean) / _spread(sigma))
+
+
+def log_it2_gaussian_std(x, mean, sigma, delta):
+    """IT2 Gaussian with uncertain standard deviation, in log space.
+
+    Lower membership: std ``|sigma|``; upper: std ``|sigma| + |delta|`` (Mendel 2017, Sec. 3.3).
+    Returns ``(log_lower, log_upper)``, each broadcast over the inputs.
+    """
+    s_lo = _spread(sigma)
+    s_hi = s_lo + jnp.abs(delta)
+    d2 = jnp.square(x - mean)
+    return -0.5 * d2 / jnp.square(s_lo), -0.5 * d2 / jnp.square(s_hi)
+
+
+def log_it2_gaussian_mean(x, mean, half_width, sigma):
+    """IT2 Gaussian with uncertain mean in ``[mean - |h|, mean + |h|]``, in log space.
+
+    Upper membership: 1 inside the interval, the nearer Gaussian outside; lower: the farther one.
+    Returns ``(log_lower, log_upper)``.
+    """
+    s = _spread(sigma)
+    h = jnp.abs(half_width)
+    dist = jnp.abs(x - mean)
+    return -0.5 * jnp.square((dist + h) / s), -0.5 * jnp.square(jax.nn.relu(dist - h) / s)
+
+
+def gaussian(x, mean, sigma):
+    """Type-1 Gaussian membership in ``[0, 1]``."""
+    return jnp.exp(log_gaussian(x, mean, sigma))
+
+
+def it2_gaussian_std(x, mean, sigma, delta):
+    """IT2 Gaussian with uncertain std: ``(lower, upper)`` with ``0 <= lower <= upper <= 1``."""
+    lo, hi = log_it2_gaussian_std(x, mean, sigma, delta)
+    return jnp.exp(lo), jnp.exp(hi)
+
+
+def it2_gaussian_mean(x, mean, half_width, sigma):
+    """IT2 Gaussian with uncertain mean: ``(lower, upper)`` with ``0 <= lower <= upper <= 1``."""
+    lo, hi = log_it2_gaussian_mean(x, mean, half_width, sigma)
+    return jnp.exp(lo), jnp.exp(hi)
+
+
+def log_interval(kind: str, x, mean, sigma, uncertainty):
+    """Dispatch by membership ``kind`` (see :data:`MEMBERSHIPS`) to ``(log_lower, log_upper)``.
+
+    ``uncertainty`` is the std increment for ``"gauss_std"``, the mean half-width for
+    ``"gauss_mean"`` and ignored for the type-1 ``"gauss"`` (lower = upper).
+    """
+    if kind == "gauss_std":
+        return log_it2_gaussian_std(x, mean, sigma, uncertainty)
+    if kind == "gauss_mean":
+        return log_it2_gaussian_mean(x, mean, uncertainty, sigma)
+    if kind == "gauss":
+        lg = log_gaussian(x, mean, sigma)
+        return lg, lg
+    raise ValueError(f"membership: unknown kind {kind!r}; allowed: {MEMBERSHIPS}")
+
+
+MEMBERSHIPS = ("gauss_std", "gauss_mean", "gauss")

@@ -1,0 +1,252 @@
+"""The IT2 polynomial fuzzy model: parameters, firing intervals, type reductions, prediction.
+
+Paper eqs. (2)-(4): rule ``l`` fires in ``[w_lower_l, w_upper_l]`` (products of lower / upper
+memberships over the premise dimensions) and the output is ``sum_l w~_l y_l / sum_l w~_l`` with
+``w~_l = w_lower_l b_l + w_upper_l (1 - b_l)``. Normalising in log space (a softmax over rules)
+is the same expression without underflow when every rule fires weakly.
+
+Functions named ``*_one`` handle one sample; :func:`predict` / :func:`predict_interval` vmap them
+over samples and are the jit boundary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import membership
+from .polynomial import consequent_features, n_monomials
+
+TYPE_REDUCTIONS = ("b_weighted", "nie_tan", "km")
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Scaler:
+    """Fixed affine maps to standardised units (never trained).
+
+    ``z_std = (z - z_mean) / z_scale``; ``u_std = u / u_scale``; ``y = y_std * y_scale``. Only
+    scaling (no shift) is applied to ``u`` and ``y`` so that the model class is unchanged.
+    """
+
+    z_mean: jax.Array  # (d,)
+    z_scale: jax.Array  # (d,)
+    u_scale: jax.Array  # (q,)
+    y_scale: jax.Array  # (m,)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """Parameters of an IT2 polynomial fuzzy model with ``R`` rules (a pytree).
+
+    Array leaves (trainable unless frozen): ``centres (R, d)`` and the raw (unconstrained)
+    spreads ``raw_sigma (R, d)``, ``raw_uncertainty (R, d)`` in standardised premise units;
+    ``theta (R, m, P*q)`` consequent coefficients in standardised units; ``raw_b (R, m_b)`` the
+    logit of ``b_lower`` (``m_b`` is 1 or ``m``). Static: ``membership``, ``degree``,
+    ``type_reduction``.
+    """
+
+    centres: jax.Array
+    raw_sigma: jax.Array
+    raw_uncertainty: jax.Array
+    theta: jax.Array
+    raw_b: jax.Array
+    scaler: Scaler
+    membership: str = dataclasses.field(default="gauss_std", metadata=dict(static=True))
+    degree: int = dataclasses.field(default=1, metadata=dict(static=True))
+    type_reduction: str = dataclasses.field(default="b_weighted", metadata=dict(static=True))
+
+    @property
+    def n_rules(self) -> int:
+        return self.centres.shape[0]
+
+    @property
+    def n_premise(self) -> int:
+        return self.centres.shape[1]
+
+    @property
+    def n_signal(self) -> int:
+        return self.scaler.u_scale.shape[0]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.theta.shape[1]
+
+
+def log_firing_interval(params: Params, z_std: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Log firing interval of every rule for one standardised premise ``z_std: (d,)``.
+
+    Returns ``(log_w_lower, log_w_upper)``, each ``(R,)`` (eq. 2, products as sums of logs).
+    """
+    sigma = membership.positive(params.raw_sigma)
+    unc = membership.positive(params.raw_uncertainty) - membership.MIN_SPREAD
+    lo, hi = membership.log_interval(params.membership, z_std[None, :], params.centres, sigma, unc)
+    return lo.sum(-1), hi.sum(-1)
+
+
+def b_lower(params: Params) -> jax.Array:
+    """Type-reduction weight ``b_lower`` per rule (and output), ``(R, m_b)`` in ``(0, 1)``."""
+    return jax.nn.sigmoid(params.raw_b)
+
+
+def _b_weighted(params, log_lo, log_hi, y_rules):
+    # log(w_lo * b + w_hi * (1 - b)), eq. (4), then normalise over rules (softmax = eps-free ratio)
+    log_w = jnp.logaddexp(
+        log_lo[:, None] + jax.nn.log_sigmoid(params.raw_b),
+        log_hi[:, None] + jax.nn.log_sigmoid(-params.raw_b),
+    )
+    return jnp.sum(jax.nn.softmax(log_w, axis=0) * y_rules, axis=0)
+
+
+def _nie_tan(params, log_lo, log_hi, y_rules):
+    # Nie & Tan (2008): centre of the firing interval; b fixed at 1/2
+    w = jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))
+    return w @ y_rules
+
+
+def _km_centre(params, log_lo, log_hi, y_rules):
+    y_l, y_r = _km_one(log_lo, log_hi, y_rules)
+    return 0.5 * (y_l + y_r)
+
+
+_REDUCERS: dict[str, Callable] = {"b_weighted": _b_weighted, "nie_tan": _nie_tan, "km": _km_centre}
+
+
+def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: float = 1e-30):
+    """Exact Karnik–Mendel type reduction: the output interval ``[y_l, y_r]``.
+
+    ``w_lower, w_upper, y: (..., R)`` (any leading batch dims; ``0 <= w_lower <= w_upper``).
+    The KM iterations converge to a switch point; here every one of the ``R + 1`` switch points
+    of the sorted rule outputs is evaluated at once with cumulative sums and the extreme taken,
+    which is the same fixed point, loop-free (Mendel 2017, Sec. 7.3). Returns ``(y_l, y_r)``,
+    each ``(...)``.
+    """
+    order = jnp.argsort(y, axis=-1)
+    y_s = jnp.take_along_axis(y, order, -1)
+    lo = jnp.take_along_axis(w_lower, order, -1)
+    hi = jnp.take_along_axis(w_upper, order, -1)
+
+    def switch_points(w_first, w_last):
+        # rules 0..k-1 (smallest outputs) weighted by w_first, k..R-1 by w_last, k = 0..R
+        zero = jnp.zeros_like(y_s[..., :1])
+        head_n = jnp.concatenate([zero, jnp.cumsum(w_first * y_s, -1)], -1)
+        head_d = jnp.concatenate([zero, jnp.cumsum(w_first, -1)], -1)
+        tail_n = jnp.concatenate([jnp.cumsum((w_last * y_s)[..., ::-1], -1)[..., ::-1], zero], -1)
+        tail_d = jnp.concatenate([jnp.cumsum(w_last[..., ::-1], -1)[..., ::-1], zero], -1)
+        return (head_n + tail_n) / (head_d + tail_d + eps)
+
+    return switch_points(hi, lo).min(-1), switch_points(lo, hi).max(-1)
+
+
+def _km_one(log_lo, log_hi, y_rules):
+    # rescale by the strongest upper firing so that exp() cannot underflow to all zeros
+    shift = jax.lax.stop_gradient(log_hi.max())
+    w_lo, w_hi = jnp.exp(log_lo - shift), jnp.exp(log_hi - shift)
+    # y_rules: (R, m) -> interval per output
+    return karnik_mendel(w_lo[None, :], w_hi[None, :], y_rules.T)
+
+
+def standardise(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Map raw ``z: (..., d)``, ``u: (..., q)`` to standardised units."""
+    s = params.scaler
+    return (z - s.z_mean) / s.z_scale, u / s.u_scale
+
+
+def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Array:
+    """Consequent of every rule for one standardised sample: ``(R, m)`` in standardised units."""
+    phi = consequent_features(z_std, u_std, params.degree)
+    return params.theta @ phi
+
+
+def predict_one(params: Params, z: jax.Array, u: jax.Array) -> jax.Array:
+    """Model output for one raw sample ``z: (d,)``, ``u: (q,)``: ``(m,)`` in output units."""
+    z_std, u_std = standardise(params, z, u)
+    log_lo, log_hi = log_firing_interval(params, z_std)
+    y = _REDUCERS[params.type_reduction](params, log_lo, log_hi, rule_outputs(params, z_std, u_std))
+    return y * params.scaler.y_scale
+
+
+def interval_one(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Karnik–Mendel output interval for one raw sample: ``(y_l, y_r)``, each ``(m,)``."""
+    z_std, u_std = standardise(params, z, u)
+    log_lo, log_hi = log_firing_interval(params, z_std)
+    y_l, y_r = _km_one(log_lo, log_hi, rule_outputs(params, z_std, u_std))
+    # a negative output scale cannot occur (scales are positive), so the order is kept
+    return y_l * params.scaler.y_scale, y_r * params.scaler.y_scale
+
+
+def normalized_firing_one(params: Params, z: jax.Array) -> jax.Array:
+    """Normalised firing ``(R,)`` of one raw premise with ``b = 1/2`` (Nie–Tan), summing to 1."""
+    z_std = (z - params.scaler.z_mean) / params.scaler.z_scale
+    log_lo, log_hi = log_firing_interval(params, z_std)
+    return jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))
+
+
+def check_inputs(params: Params, z, u=None, name_z: str = "z", name_u: str = "u"):
+    """Validate and convert ``z: (N, d)`` and ``u: (N, q)`` (``None`` means ``u = 1``) for ``params``."""
+    z = jnp.asarray(z)
+    dtype = params.centres.dtype
+    if z.ndim != 2 or z.shape[1] != params.n_premise:
+        raise ValueError(f"{name_z}: expected shape (N, {params.n_premise}), got {z.shape}")
+    if u is None:
+        if params.n_signal != 1:
+            raise ValueError(f"{name_u}: the model expects a signal vector of size {params.n_signal}")
+        u = jnp.ones((z.shape[0], 1), dtype)
+    u = jnp.asarray(u)
+    if u.ndim != 2 or u.shape != (z.shape[0], params.n_signal):
+        raise ValueError(f"{name_u}: expected shape ({z.shape[0]}, {params.n_signal}), got {u.shape}")
+    for name, a in ((name_z, z), (name_u, u)):
+        if not isinstance(a, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(a))):
+            raise ValueError(f"{name}: contains NaN or inf")
+    return z.astype(dtype), u.astype(dtype)
+
+
+@jax.jit
+def _predict(params, z, u):
+    return jax.vmap(predict_one, in_axes=(None, 0, 0))(params, z, u)
+
+
+@jax.jit
+def _predict_interval(params, z, u):
+    return jax.vmap(interval_one, in_axes=(None, 0, 0))(params, z, u)
+
+
+def predict(params: Params, z, u=None) -> jax.Array:
+    """Predict ``(N, m)`` from premises ``z: (N, d)`` and signals ``u: (N, q)`` (``None``: ``u = 1``)."""
+    z, u = check_inputs(params, z, u)
+    return _predict(params, z, u)
+
+
+def predict_interval(params: Params, z, u=None) -> tuple[jax.Array, jax.Array]:
+    """Karnik–Mendel output interval ``(lower, upper)``, each ``(N, m)``; the IT2 uncertainty band."""
+    z, u = check_inputs(params, z, u)
+    return _predict_interval(params, z, u)
+
+
+def init_params(centres, sigma, uncertainty, theta, scaler: Scaler, *, membership_kind="gauss_std",
+                degree=1, type_reduction="b_weighted", b_per_output=False) -> Params:
+    """Build :class:`Params` from constrained values (spreads ``> MIN_SPREAD``), ``b = 1/2``."""
+    if membership_kind not in membership.MEMBERSHIPS:
+        raise ValueError(f"membership: unknown kind {membership_kind!r}; allowed: {membership.MEMBERSHIPS}")
+    if type_reduction not in TYPE_REDUCTIONS:
+        raise ValueError(f"type_reduction: unknown {type_reduction!r}; allowed: {TYPE_REDUCTIONS}")
+    n_rules, n_out = theta.shape[0], theta.shape[1]
+    expected = n_monomials(centres.shape[1], degree) * scaler.u_scale.shape[0]
+    if theta.shape[2] != expected:
+        raise ValueError(f"theta: last dimension must be P*q = {expected}, got {theta.shape[2]}")
+    return Params(
+        centres=centres,
+        raw_sigma=membership.positive_inverse(sigma),
+        raw_uncertainty=membership.positive_inverse(uncertainty + membership.MIN_SPREAD),
+        theta=theta,
+        raw_b=jnp.zeros((n_rules, n_out if b_per_output else 1), centres.dtype),
+        scaler=scaler,
+        membership=membership_kind,
+        degree=degree,
+        type_reduction=type_reduction,
+    )

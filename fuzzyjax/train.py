@@ -1,0 +1,163 @@
+"""Gradient fine-tuning of all model parameters with optax, epochs inside ``lax.while_loop``.
+
+Early stopping keeps the parameters with the best validation loss seen so far, *including the
+starting point*, so fine-tuning from the LS solution can only improve or keep the validation
+error. The whole loop state is one :class:`TrainState` pytree (what a checkpoint stores), and
+:func:`run_epochs` continues from any saved state, so a run split into pieces reproduces an
+uninterrupted run bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from .config import FinetuneConfig
+from .model import Params, Scaler, predict_one
+
+
+class Batch(NamedTuple):
+    """Training data: ``z (N, d)``, ``u (N, q)``, ``y (N, m)``, sample weights ``train_w, val_w (N,)``."""
+
+    z: jax.Array
+    u: jax.Array
+    y: jax.Array
+    train_w: jax.Array
+    val_w: jax.Array
+
+
+class TrainState(NamedTuple):
+    """Complete fine-tuning state. ``history: (epochs, 2)`` train / val loss per epoch (NaN = not run).
+
+    Beyond ``(params, opt_state, step, key)`` it carries the early-stopping bookkeeping so that
+    a resumed run stops exactly where an uninterrupted one would.
+    """
+
+    params: Params
+    opt_state: Any
+    step: jax.Array
+    key: jax.Array
+    best_params: Params
+    best_val: jax.Array
+    since_best: jax.Array
+    history: jax.Array
+
+
+def _group_labels(params: Params, freeze: tuple[str, ...]) -> Params:
+    label = lambda group: "frozen" if group in freeze else "train"  # noqa: E731
+    return dataclasses.replace(
+        params,
+        centres=label("centres"),
+        raw_sigma=label("spreads"),
+        raw_uncertainty=label("spreads"),
+        theta=label("consequents"),
+        raw_b=label("type_reduction"),
+        scaler=Scaler(*(["frozen"] * 4)),
+    )
+
+
+def make_optimizer(cfg: FinetuneConfig, params: Params) -> optax.GradientTransformation:
+    """The configured optimiser; frozen groups (and the scaler, always) get zero updates."""
+    base = {
+        "adam": lambda: optax.adam(cfg.learning_rate),
+        "adamw": lambda: optax.adamw(cfg.learning_rate, weight_decay=1e-4),
+        "sgd": lambda: optax.sgd(cfg.learning_rate, momentum=0.9),
+    }[cfg.optimizer]()
+    return optax.multi_transform({"train": base, "frozen": optax.set_to_zero()},
+                                 _group_labels(params, cfg.freeze))
+
+
+def loss(params: Params, z, u, y, w, cfg: FinetuneConfig) -> jax.Array:
+    """Weighted mean loss over samples and outputs, residuals in units of the output scale."""
+    pred = jax.vmap(predict_one, in_axes=(None, 0, 0))(params, z, u)
+    r = (pred - y) / params.scaler.y_scale
+    per = 0.5 * jnp.square(r) if cfg.loss == "mse" else optax.losses.huber_loss(r, delta=cfg.huber_delta)
+    return jnp.sum(w[:, None] * per) / (jnp.sum(w) * y.shape[1] + 1e-12)
+
+
+def init_state(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig) -> TrainState:
+    """Fresh state at the start parameters; ``best_val`` is their validation loss."""
+    opt = make_optimizer(cfg, params)
+    start_val = _val_loss(params, batch, cfg)
+    return TrainState(
+        params=params,
+        opt_state=opt.init(params),
+        step=jnp.zeros((), jnp.int32),
+        key=key,
+        best_params=params,
+        best_val=start_val,
+        since_best=jnp.zeros((), jnp.int32),
+        history=jnp.full((cfg.epochs, 2), jnp.nan, batch.y.dtype),
+    )
+
+
+def _val_loss(params, batch, cfg):
+    # no validation samples: early stopping falls back to the training loss
+    has_val = jnp.sum(batch.val_w) > 0
+    w = jnp.where(has_val, batch.val_w, batch.train_w)
+    return loss(params, batch.z, batch.u, batch.y, w, cfg)
+
+
+def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig) -> TrainState:
+    opt = make_optimizer(cfg, state.params)
+    grad_fn = jax.value_and_grad(loss)
+    key, sub = jax.random.split(state.key)
+
+    def step(carry, idx):
+        params, opt_state = carry
+        if idx is None:
+            value, g = grad_fn(params, batch.z, batch.u, batch.y, batch.train_w, cfg)
+        else:
+            value, g = grad_fn(params, batch.z[idx], batch.u[idx], batch.y[idx], batch.train_w[idx], cfg)
+        updates, opt_state = opt.update(g, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), value
+
+    n = batch.z.shape[0]
+    if cfg.batch_size is None or cfg.batch_size >= n:
+        (params, opt_state), value = step((state.params, state.opt_state), None)
+        train_loss = value
+    else:
+        n_batches = -(-n // cfg.batch_size)
+        perm = jax.random.permutation(sub, n)
+        idx = perm[jnp.arange(n_batches * cfg.batch_size) % n].reshape(n_batches, cfg.batch_size)
+        (params, opt_state), values = jax.lax.scan(step, (state.params, state.opt_state), idx)
+        train_loss = values.mean()
+
+    val = _val_loss(params, batch, cfg)
+    improved = val < state.best_val
+    pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(improved, a, b), new, old)  # noqa: E731
+    return TrainState(
+        params=params,
+        opt_state=opt_state,
+        step=state.step + 1,
+        key=key,
+        best_params=pick(params, state.best_params),
+        best_val=jnp.where(improved, val, state.best_val),
+        since_best=jnp.where(improved, 0, state.since_best + 1),
+        history=state.history.at[state.step].set(jnp.stack([train_loss, val])),
+    )
+
+
+def is_done(state: TrainState, cfg: FinetuneConfig) -> jax.Array:
+    """True when all epochs ran or early stopping fired."""
+    return (state.step >= cfg.epochs) | (state.since_best >= cfg.patience)
+
+
+def run_epochs(state: TrainState, batch: Batch, n_epochs, cfg: FinetuneConfig) -> TrainState:
+    """Run up to ``n_epochs`` more epochs (fewer if training ends). Pure; jit- and vmap-able."""
+    stop_at = jnp.minimum(state.step + n_epochs, cfg.epochs)
+    return jax.lax.while_loop(
+        lambda s: (s.step < stop_at) & ~is_done(s, cfg),
+        lambda s: _epoch(s, batch, cfg),
+        state,
+    )
+
+
+def finetune(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig) -> TrainState:
+    """Fine-tune from ``params`` to the end; the result's ``best_params`` is the model to keep."""
+    state = init_state(params, batch, key, cfg)
+    return run_epochs(state, batch, cfg.epochs, cfg)
