@@ -33,7 +33,7 @@ class ClusteringConfig:
     """Rule structure. ``n_rules=None``: subtractive clustering (Chiu 1994) chooses the count."""
 
     n_rules: int | None = None
-    radius: float = 0.5  # subtractive cluster radius, in the unit hypercube of the data
+    radius: float = 0.3  # subtractive cluster radius, in the unit hypercube of the data
     squash: float = 1.25
     accept_ratio: float = 0.5
     reject_ratio: float = 0.15
@@ -94,14 +94,14 @@ class LstsqConfig:
 class FinetuneConfig:
     """Gradient fine-tuning after the LS initialisation (``epochs=0`` switches it off)."""
 
-    epochs: int = 300
-    learning_rate: float = 3e-3
+    epochs: int = 1000
+    learning_rate: float = 1e-2
     optimizer: str = "adam"
     loss: str = "mse"
     huber_delta: float = 1.0  # in units of the output scale, for loss="huber"
     batch_size: int | None = None  # None: full batch
     val_fraction: float = 0.2  # random validation split when no val_weights are given
-    patience: int = 30
+    patience: int = 50
     freeze: tuple[str, ...] = ()
 
     def validate(self, path: str = "finetune") -> None:

@@ -16,18 +16,24 @@ LS_MODES = ("local", "global")
 _MAD_TO_SIGMA = 1.4826  # MAD of a standard normal is 1/1.4826
 
 
-def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float) -> jax.Array:
+def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: int = 2) -> jax.Array:
     """Minimise ``sum_i w_i (y_i - X_i theta)^2 + ridge * sum_k A_kk theta_k^2``.
 
     ``X: (N, K)``, ``y: (N,)``, ``w: (N,)`` nonnegative; ``A = X^T W X``. Returns ``theta: (K,)``.
+    Forming ``A`` squares the condition number (polynomials over a small cluster are nearly
+    collinear), so ``refine`` steps of iterative refinement recompute the gradient of the
+    least-squares objective from ``X`` itself and correct the Cholesky solution.
     """
     Xw = X * w[:, None]
     A = X.T @ Xw
-    b = Xw.T @ y
     d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0)) + jnp.finfo(X.dtype).tiny ** 0.25
+    Xs, Xws = X / d, Xw / d
     As = A / (d[:, None] * d[None, :]) + ridge * jnp.eye(A.shape[0], dtype=A.dtype)
-    L = jnp.linalg.cholesky(As)
-    theta_s = jax.scipy.linalg.cho_solve((L, True), b / d)
+    chol = (jnp.linalg.cholesky(As), True)
+    theta_s = jax.scipy.linalg.cho_solve(chol, Xws.T @ y)
+    for _ in range(refine):
+        grad = Xws.T @ (y - Xs @ theta_s) - ridge * theta_s
+        theta_s = theta_s + jax.scipy.linalg.cho_solve(chol, grad)
     return theta_s / d
 
 

@@ -1,0 +1,176 @@
+import dataclasses
+import functools
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import fuzzyjax
+from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, ModelConfig
+from fuzzyjax.model import Scaler, init_params
+from fuzzyjax.polynomial import n_monomials
+
+LS_ONLY = FitConfig(finetune=FinetuneConfig(epochs=0))
+
+
+def true_system(dtype):
+    """A known 3-rule IT2 polynomial fuzzy system (degree 2, u = [1, s]) with blob premises."""
+    d, q, m, deg = 2, 2, 2, 2
+    k = n_monomials(d, deg) * q
+    rng = np.random.default_rng(0)
+    centres = np.array([[-2.0, 0.0], [2.0, 1.5], [0.0, -2.5]])
+    scaler = Scaler(z_mean=jnp.zeros(d, dtype), z_scale=jnp.ones(d, dtype), u_scale=jnp.ones(q, dtype),
+                    y_scale=jnp.ones(m, dtype))
+    # narrow true rules: cross-firing between blobs is below 1e-20, so each blob is locally polynomial
+    p = init_params(jnp.asarray(centres, dtype), jnp.full((3, d), 0.25, dtype), jnp.full((3, d), 0.05, dtype),
+                    jnp.asarray(rng.normal(size=(3, m, k)), dtype), scaler, degree=deg)
+    return p, centres
+
+
+def blob_data(centres, n_per, dtype, seed=1):
+    rng = np.random.default_rng(seed)
+    z = np.concatenate([c + 0.08 * rng.normal(size=(n_per, 2)) for c in centres])
+    u = np.c_[np.ones(len(z)), rng.uniform(-1, 1, len(z))]
+    return jnp.asarray(z, dtype), jnp.asarray(u, dtype)
+
+
+@pytest.mark.parametrize("mode", ["local", "global"])
+def test_recovers_known_polynomial_fuzzy_system(x64, mode):
+    true, centres = true_system(jnp.float64)
+    z, u = blob_data(centres, 150, jnp.float64)
+    y = fuzzyjax.predict(true, z, u)
+    cfg = FitConfig(model=ModelConfig(degree=2), lstsq=LstsqConfig(mode=mode, ridge=1e-13),
+                    finetune=FinetuneConfig(epochs=0), clustering=ClusteringConfig(radius=0.3))
+    params = fuzzyjax.fit(z, y, u, config=cfg, key=0)
+    assert params.n_rules == 3
+    found = np.asarray(params.centres * params.scaler.z_scale + params.scaler.z_mean)
+    np.testing.assert_allclose(found[np.lexsort(found.T[::-1])], centres[np.lexsort(centres.T[::-1])], atol=0.05)
+    zt, ut = blob_data(centres, 50, jnp.float64, seed=2)
+    yt = fuzzyjax.predict(true, zt, ut)
+    err = np.abs(np.asarray(fuzzyjax.predict(params, zt, ut) - yt)).max()
+    assert err < 1e-8 * float(jnp.abs(yt).max())
+
+
+def smooth_problem(n, seed):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-3, 3, (n, 2))
+    return x, np.sin(x[:, 0]) * np.cos(x[:, 1])
+
+
+def nrmse(pred, y):
+    return float(np.sqrt(np.mean((np.asarray(pred).reshape(y.shape) - y) ** 2)) / y.std())
+
+
+def test_defaults_give_a_good_model_on_smooth_regression():
+    x, y = smooth_problem(1500, 0)
+    noisy = y + 0.02 * np.random.default_rng(1).normal(size=y.shape)
+    params = fuzzyjax.fit(x, noisy, key=0)
+    xt, yt = smooth_problem(1000, 2)
+    assert nrmse(fuzzyjax.predict(params, xt), yt) < 0.05
+
+
+def test_defaults_identify_a_nonlinear_spring_damper():
+    dt = 0.01
+    t = np.arange(2500) * dt
+    x = 0.5 * np.sin(1.3 * t) + 0.3 * np.sin(3.1 * t + 1)
+    v = np.gradient(x, dt)
+    z, u = fuzzyjax.dynamics_inputs(x[:, None], v[:, None], dt)
+    a, vv, xx = np.asarray(u[:, 0]), np.asarray(u[:, 1]), np.asarray(u[:, 2])
+    force = 0.5 * a + (0.3 + 2 * xx**2) * vv + 4 * xx + 8 * xx**3
+    tr = np.arange(len(force)) < 1800
+    params = fuzzyjax.fit(z[tr], force[tr], u[tr], key=0)
+    assert nrmse(fuzzyjax.predict(params, z[~tr], u[~tr]), force[~tr]) < 0.05
+
+
+def test_finetuning_improves_or_keeps_validation_error():
+    x, y = smooth_problem(800, 3)
+    y = y + 0.05 * np.random.default_rng(4).normal(size=y.shape)
+    val = np.zeros(len(y))
+    val[600:] = 1.0
+    cfg = FitConfig(finetune=FinetuneConfig(epochs=200))
+    params, info = fuzzyjax.fit(x, y, config=cfg, weights=1 - val, val_weights=val, key=0, return_info=True)
+    mse = lambda p: float(np.mean((np.asarray(fuzzyjax.predict(p, x[600:]))[:, 0] - y[600:]) ** 2))  # noqa: E731
+    assert mse(params) <= mse(info.ls_params) * (1 + 1e-6)
+    assert mse(params) < 0.9 * mse(info.ls_params)  # and it does help on this problem
+    hist = np.asarray(info.train_state.history)
+    assert np.isfinite(hist[0]).all()
+
+
+def test_zero_weights_equal_fitting_the_subset():
+    x, y = smooth_problem(600, 5)
+    keep = np.random.default_rng(6).uniform(size=600) < 0.5
+    a = fuzzyjax.fit(x, y, weights=keep.astype(float), config=LS_ONLY, key=3)
+    b = fuzzyjax.fit(x[keep], y[keep], config=LS_ONLY, key=3)
+    xt, _ = smooth_problem(200, 7)
+    np.testing.assert_allclose(fuzzyjax.predict(a, xt), fuzzyjax.predict(b, xt), rtol=1e-3, atol=1e-4)
+
+
+def test_vmap_over_weights_and_keys_equals_separate_fits():
+    x, y = smooth_problem(400, 8)
+    z, yy, u, _, _ = fuzzyjax.fit.__globals__["check_data"](x, y)
+    cfg = FitConfig(clustering=ClusteringConfig(n_rules=4), finetune=FinetuneConfig(epochs=20))
+    rng = np.random.default_rng(9)
+    W = jnp.asarray((rng.uniform(size=(3, 400)) < 0.6).astype(np.float32))
+    keys = jax.random.split(jax.random.key(0), 3)
+    centres0 = jnp.asarray(fuzzyjax.initial_centres(z, jnp.ones(400), cfg, jax.random.key(1)))
+    core = functools.partial(fuzzyjax.fit_rules, config=cfg)
+    batched, _ = jax.vmap(core, in_axes=(None, None, None, 0, None, None, 0))(
+        z, yy, u, W, jnp.zeros(400), centres0, keys)
+    for i in range(3):
+        single, _ = core(z, yy, u, W[i], jnp.zeros(400), centres0, keys[i])
+        for a, b in zip(jax.tree_util.tree_leaves(single), jax.tree_util.tree_leaves(batched)):
+            np.testing.assert_allclose(a, b[i], rtol=2e-3, atol=2e-4)
+
+
+def test_deterministic_from_seed_and_no_recompile():
+    x, y = smooth_problem(300, 10)
+    cfg = FitConfig(finetune=FinetuneConfig(epochs=10))
+    a = fuzzyjax.fit(x, y, config=cfg, key=7)
+    size = fuzzyjax.fit_rules._cache_size()
+    b = fuzzyjax.fit(x, y, config=cfg, key=7)
+    assert fuzzyjax.fit_rules._cache_size() == size
+    for la, lb in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(la, lb)
+
+
+def test_warns_when_data_are_too_few_for_the_coefficients():
+    x, y = smooth_problem(12, 11)
+    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), model=ModelConfig(degree=3), finetune=FinetuneConfig(epochs=0))
+    with pytest.warns(UserWarning, match="too few training samples"):
+        params = fuzzyjax.fit(x, y, config=cfg, key=0)
+    assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(params))
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(z=np.zeros((10, 2)), y=np.zeros(9)), "y: must be"),
+    (dict(z=np.zeros(10), y=np.zeros(10)), "z: must be"),
+    (dict(z=np.zeros((10, 2)), y=np.zeros(10), u=np.zeros((9, 1))), "u: must be"),
+    (dict(z=np.full((10, 2), np.nan), y=np.zeros(10)), "z: contains NaN"),
+    (dict(z=np.zeros((10, 2)), y=np.full(10, np.inf)), "y: contains NaN"),
+    (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=np.zeros(10)), "weights: the selection is empty"),
+    (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=-np.ones(10)), "weights: must be nonnegative"),
+    (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=np.ones(3)), "weights: must have shape"),
+    (dict(z=np.zeros((10, 2)), y=np.zeros(10), config=FitConfig(model=ModelConfig(degree=4))), "model.degree"),
+    (dict(z=np.zeros((10, 2)), y=np.zeros(10), config=FitConfig(clustering=ClusteringConfig(n_rules=0))), "clustering.n_rules"),
+    (dict(z=np.random.default_rng(0).normal(size=(10, 2)), y=np.zeros(10),
+          config=FitConfig(clustering=ClusteringConfig(n_rules=11))), "clustering.n_rules"),
+])
+def test_bad_input_raises_value_error_naming_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fuzzyjax.fit(**kwargs)
+
+
+def test_config_from_dict_errors_name_the_key_path():
+    from fuzzyjax.config import from_dict
+    cfg = from_dict(FitConfig, {"model": {"degree": 2}, "finetune": {"freeze": ["centres"]}})
+    assert cfg.model.degree == 2 and cfg.finetune.freeze == ("centres",)
+    with pytest.raises(ValueError, match=r"model: unknown key\(s\) \['degre'\]"):
+        from_dict(FitConfig, {"model": {"degre": 2}})
+    with pytest.raises(ValueError, match="model.degree: must be int"):
+        from_dict(FitConfig, {"model": {"degree": "2"}})
+    with pytest.raises(ValueError, match="lstsq.ridge: must be > 0"):
+        from_dict(FitConfig, {"lstsq": {"ridge": 0.0}})
+    with pytest.raises(ValueError, match="finetune.freeze: unknown group"):
+        from_dict(FitConfig, {"finetune": {"freeze": ["everything"]}})

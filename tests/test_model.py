@@ -1,0 +1,155 @@
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from benchmarks import numpy_reference as ref
+from fuzzyjax import model
+from fuzzyjax.model import Scaler, init_params, karnik_mendel
+from fuzzyjax.polynomial import n_monomials
+
+
+def random_params(key, R=4, d=3, q=2, m=2, degree=2, kind="gauss_std", tr="b_weighted", b_per_output=True):
+    ks = jax.random.split(key, 8)
+    k = n_monomials(d, degree) * q
+    scaler = Scaler(z_mean=jax.random.normal(ks[0], (d,)), z_scale=1 + jax.random.uniform(ks[1], (d,)),
+                    u_scale=1 + jax.random.uniform(ks[2], (q,)), y_scale=1 + jax.random.uniform(ks[3], (m,)))
+    p = init_params(jax.random.normal(ks[4], (R, d)), 0.6 + jax.random.uniform(ks[5], (R, d)),
+                    0.3 * jax.random.uniform(ks[6], (R, d)), 0.5 * jax.random.normal(ks[7], (R, m, k)), scaler,
+                    membership_kind=kind, degree=degree, type_reduction=tr, b_per_output=b_per_output)
+    import dataclasses
+    return dataclasses.replace(p, raw_b=jax.random.normal(ks[0], p.raw_b.shape))
+
+
+def sample_inputs(key, n=200, d=3, q=2, scale=1.0):
+    k1, k2 = jax.random.split(key)
+    return scale * jax.random.normal(k1, (n, d)), jax.random.normal(k2, (n, q))
+
+
+@pytest.mark.parametrize("kind", ["gauss_std", "gauss_mean", "gauss"])
+@pytest.mark.parametrize("b_per_output", [False, True])
+def test_b_weighted_prediction_matches_numpy(kind, b_per_output):
+    p = random_params(jax.random.key(1), kind=kind, b_per_output=b_per_output)
+    z, u = sample_inputs(jax.random.key(2))
+    got = model.predict(p, z, u)
+    want = ref.predict_b_weighted(ref.params_to_numpy(p), np.asarray(z, np.float64), np.asarray(u, np.float64))
+    np.testing.assert_allclose(got, want, rtol=2e-4, atol=2e-4)
+
+
+def test_nie_tan_is_b_half():
+    p = random_params(jax.random.key(3), b_per_output=False)
+    z, u = sample_inputs(jax.random.key(4))
+    import dataclasses
+    p_half = dataclasses.replace(p, raw_b=jnp.zeros_like(p.raw_b))
+    p_nt = dataclasses.replace(p, type_reduction="nie_tan")
+    np.testing.assert_allclose(model.predict(p_nt, z, u), model.predict(p_half, z, u), rtol=1e-5, atol=1e-5)
+
+
+def brute_force_km(lo, hi, y):
+    """min/max of the weighted mean over every vertex of the weight box (2^R corners)."""
+    best_l, best_r = np.inf, -np.inf
+    for corner in itertools.product((0, 1), repeat=len(y)):
+        w = np.where(np.array(corner) == 1, hi, lo)
+        val = (w * y).sum() / w.sum()
+        best_l, best_r = min(best_l, val), max(best_r, val)
+    return best_l, best_r
+
+
+def test_karnik_mendel_matches_brute_force_and_iterative():
+    rng = np.random.default_rng(0)
+    n, R = 300, 7
+    lo = rng.uniform(0.01, 1, (n, R))
+    hi = lo + rng.uniform(0, 1, (n, R))
+    y = rng.normal(size=(n, R))
+    y_l, y_r = karnik_mendel(jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(y))
+    bf = np.array([brute_force_km(lo[i], hi[i], y[i]) for i in range(n)])
+    np.testing.assert_allclose(y_l, bf[:, 0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(y_r, bf[:, 1], rtol=1e-5, atol=1e-6)
+    it_l, it_r = ref.karnik_mendel_iterative(lo, hi, y)
+    np.testing.assert_allclose(y_l, it_l, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(y_r, it_r, rtol=1e-5, atol=1e-6)
+
+
+def test_km_degenerate_interval_is_type1_mean():
+    w = jnp.array([0.2, 0.5, 0.3])
+    y = jnp.array([1.0, -2.0, 4.0])
+    y_l, y_r = karnik_mendel(w, w, y)
+    np.testing.assert_allclose([y_l, y_r], [(w * y).sum() / w.sum()] * 2, rtol=1e-6)
+
+
+def test_prediction_lies_inside_km_interval():
+    for tr in model.TYPE_REDUCTIONS:
+        p = random_params(jax.random.key(5), tr=tr)
+        z, u = sample_inputs(jax.random.key(6), scale=3.0)
+        y = model.predict(p, z, u)
+        lo, hi = model.predict_interval(p, z, u)
+        assert np.all(lo <= y + 1e-4) and np.all(y <= hi + 1e-4)
+        assert np.all(lo <= hi)
+
+
+def test_far_from_all_rules_is_finite():
+    """Every product of memberships underflows float32 here; log-space normalisation copes."""
+    p = random_params(jax.random.key(7))
+    z = jnp.full((3, 3), 1e3)
+    u = jnp.ones((3, 2))
+    assert np.all(np.isfinite(model.predict(p, z, u)))
+    lo, hi = model.predict_interval(p, z, u)
+    assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
+    g = jax.grad(lambda q: model.predict(q, z, u).sum())(p)
+    assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(g))
+
+
+def test_jit_vmap_grad_agree_with_plain():
+    p = random_params(jax.random.key(8))
+    z, u = sample_inputs(jax.random.key(9), n=16)
+    plain = np.stack([model.predict_one(p, z[i], u[i]) for i in range(16)])
+    np.testing.assert_allclose(jax.jit(jax.vmap(model.predict_one, (None, 0, 0)))(p, z, u), plain, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(model.predict(p, z, u), plain, rtol=1e-5, atol=1e-6)
+    f = lambda q: jnp.sum(jax.vmap(model.predict_one, (None, 0, 0))(q, z, u) ** 2)  # noqa: E731
+    g_jit = jax.jit(jax.grad(f))(p)
+    g = jax.grad(f)(p)
+    for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(g_jit)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_grad_matches_finite_differences(x64):
+    p = random_params(jax.random.key(10))
+    z, u = sample_inputs(jax.random.key(11), n=8)
+    f = lambda c: jnp.sum(model.predict(p.__class__(**{**p.__dict__, "centres": c}), z, u))  # noqa: E731
+    c = p.centres
+    g = jax.grad(f)(c)
+    eps = 1e-6
+    for idx in [(0, 0), (1, 2), (3, 1)]:
+        fd = (f(c.at[idx].add(eps)) - f(c.at[idx].add(-eps))) / (2 * eps)
+        np.testing.assert_allclose(g[idx], fd, rtol=1e-5, atol=1e-8)
+
+
+def test_no_recompile_on_second_call():
+    p = random_params(jax.random.key(12))
+    z, u = sample_inputs(jax.random.key(13), n=32)
+    model.predict(p, z, u)
+    before = model._predict._cache_size()
+    model.predict(p, z + 1.0, u)
+    assert model._predict._cache_size() == before
+
+
+@pytest.mark.parametrize("z,u,match", [
+    (np.zeros((5, 2)), np.zeros((5, 2)), "z: expected shape"),
+    (np.zeros((5, 3)), np.zeros((4, 2)), "u: expected shape"),
+    (np.full((5, 3), np.nan), np.zeros((5, 2)), "z: contains NaN"),
+    (np.zeros((5, 3)), np.full((5, 2), np.inf), "u: contains NaN"),
+    (np.zeros((5, 3)), None, "u: the model expects"),
+])
+def test_predict_bad_input(z, u, match):
+    p = random_params(jax.random.key(14))
+    with pytest.raises(ValueError, match=match):
+        model.predict(p, z, u)
+
+
+def test_init_params_rejects_unknown_names():
+    with pytest.raises(ValueError, match="membership"):
+        random_params(jax.random.key(0), kind="triangle")
+    with pytest.raises(ValueError, match="type_reduction"):
+        random_params(jax.random.key(0), tr="centroid")
