@@ -68,7 +68,7 @@ class MaterialConfig:
     force_ref: float = _f(8.0, 0.0, lo_open=True, doc="static force at depth_ref [N]")
     depth_ref: float = _f(0.003, 0.0, lo_open=True, doc="reference depth [m]")
     exponent: float = _f(1.6, 1.0, 4.0, doc="stiffening exponent p: F ∝ depth^p")
-    damping: float = _f(600.0, 0.0, doc="viscous coefficient at depth_ref [N s/m]")
+    damping: float = _f(200.0, 0.0, doc="viscous coefficient at depth_ref [N s/m]")
     friction: float = _f(0.3, 0.0, 2.0, doc="Coulomb friction coefficient")
     stiffness_spread: float = _f(0.05, 0.0, 1.0, doc="per-trial log-normal σ of stiffness")
     damping_spread: float = _f(0.1, 0.0, 1.0, doc="per-trial log-normal σ of damping")

@@ -1,0 +1,62 @@
+# Paper-size finger-pressing data set (fuzzyjax issue 3): 3 depth levels × 50 trials = 150,
+# 2 s each, physics at 1 ms, stored at ΔT = 10 ms.  SI units throughout (m, s, kg, N).
+# Keys not given take the defaults of fuzzyjax.sim.config.PressingConfig.
+trials:
+  per_level: 50          # trials per depth level (shallow, medium, deep)
+  duration: 2.0          # [s]
+physics:
+  dt: 0.001              # physics step [s]
+  sample_dt: 0.01        # stored sample time ΔT [s] (a whole multiple of dt)
+  solver_iterations: 8
+  chunk_size: 1024       # trials per compiled call
+robot:
+  mass_x: 2.0            # [kg] x carriage
+  mass_y: 1.0            # [kg] y carriage
+  mass_z: 0.5            # [kg] pressing stage
+  finger_mass: 0.02      # [kg] finger below the F/T sensor
+  tip_radius: 0.008      # [m]
+  sensor_offset: 0.03    # [m] F/T site above the tip centre
+  kp_xy: 20000.0         # [N/m] planar servo
+  kp_z: 100000.0         # [N/m] pressing servo
+  damping_ratio: 0.7
+block:
+  size_x: 0.12           # [m]
+  size_y: 0.08           # [m]
+  thickness: 0.02        # [m]
+  scan_margin: 0.01      # [m]
+material:                # F = s(x, y, pen) · [force_ref (pen/depth_ref)^exponent (1 + damping/force_ref · ṗen)]
+  force_ref: 8.0         # [N] static force at depth_ref
+  depth_ref: 0.003       # [m]
+  exponent: 1.6
+  damping: 200.0         # [N s/m] viscous coefficient at depth_ref
+  friction: 0.3
+  stiffness_spread: 0.05 # per-trial log-normal σ
+  damping_spread: 0.1
+field:                   # s(x, y) = 1 + amplitude sin(2πx/λx + φx) cos(2πy/λy + φy)
+  amplitude: 0.3
+  wavelength_x: 0.10
+  wavelength_y: 0.12
+  phase_x: 0.3
+  phase_y: -0.4
+inclusion:               # stiff inclusion, felt over its disc when deeper than `depth`
+  center: [0.03, -0.01]
+  radius: 0.012
+  edge: 0.002
+  depth: 0.0025
+  transition: 0.0008
+  gain: 1.5
+pressing:
+  depths: [0.0015, 0.003, 0.0045]   # [m] shallow, medium, deep (commanded)
+  depth_jitter: 0.1                 # relative, uniform ±
+  approach_height: 0.003            # [m]
+  press_time: [0.3, 0.5]            # [s] uniform ranges, drawn per trial
+  lift_time: [0.3, 0.5]
+  scan_speed: [0.005, 0.04]         # [m/s]
+  weave_amplitude: [0.0, 0.006]     # [m]
+  weave_frequency: [0.5, 2.0]       # [Hz]
+  wobble_amplitude: [0.0, 0.25]     # fraction of the depth
+  wobble_frequency: [1.0, 3.0]      # [Hz]
+sensor:
+  noise_std: 0.05        # [N] white noise
+  bias_std: 0.2          # [N] per-trial offset
+  drift_std: 0.0         # [N/s] per-trial drift
