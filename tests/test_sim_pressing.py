@@ -1,0 +1,265 @@
+"""Tests of the MJX finger-pressing simulator against closed-form laws and C MuJoCo.
+
+All batched runs use 12 trials (the small config's chunk size), so the vmapped rollout is
+compiled once for the module; the single-trial rollout is compiled once more.
+"""
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fuzzyjax import cli
+from fuzzyjax.data import Trials
+from fuzzyjax.sim import PressingConfig, load_pressing_config, pressing, simulate
+
+SMALL = Path(__file__).parents[1] / "configs" / "pressing_small.yaml"
+PAPER = Path(__file__).parents[1] / "configs" / "pressing.yaml"
+BATCH = 12
+HOLD = slice(88, 112)  # samples in the middle of a 0.8 s press / 0.8 s lift probe (2 s trial)
+
+
+@pytest.fixture(scope="module")
+def config() -> PressingConfig:
+    c = load_pressing_config(SMALL)
+    assert c.n_trials == BATCH and c.physics.chunk_size == BATCH
+    return c
+
+
+@pytest.fixture(scope="module")
+def sim(config):
+    return pressing.make_simulator(config)
+
+
+@pytest.fixture(scope="module")
+def dataset(config, sim) -> Trials:
+    return simulate(config, 7, simulator=sim, progress=False)
+
+
+def probe(sim, points, depths, damping=None, press=0.8, lift=0.8):
+    """Run vertical presses (padded to BATCH trials) with the nominal material."""
+    points, depths = np.broadcast_arrays(np.asarray(points, float), np.asarray(depths, float)[..., None])
+    n = depths.shape[0]
+    assert n <= BATCH
+    pad = lambda a: np.concatenate([a, np.repeat(a[-1:], BATCH - n, 0)])  # noqa: E731
+    traj = pressing.vertical_press(pad(points), pad(depths[:, 0]), press, lift)
+    mat = pressing.nominal_material(sim.config, (BATCH,))
+    if damping is not None:
+        mat = mat._replace(damping=jnp.full((BATCH,), damping, jnp.float32))
+    out = pressing.run_batched(sim, traj, mat, progress=False)
+    return jax.tree.map(lambda a: a[:n], out)
+
+
+def test_zero_force_out_of_contact(dataset, config):
+    height = dataset.x[..., 2]
+    free = height > 1e-4
+    assert free.sum() > 0.1 * free.size  # approach and lift phases exist
+    # exactly zero up to float32 round-off of m·a − F_site (~1e-8 N)
+    assert np.abs(dataset.contact_force[free]).max() < 1e-6
+    # The noisy reading is the finger weight plus bias/drift/noise, not a contact force.
+    weight = config.robot.finger_mass * 9.81
+    fz = dataset.force[..., 2][free]
+    assert abs(np.median(fz) + weight) < 0.1
+    pressed = dataset.contact_force[height < -5e-4][:, 2]
+    assert np.mean(pressed > 0) > 0.99 and np.median(pressed) > 1.0
+
+
+def test_static_force_depth_curve_matches_law(sim, config):
+    """Quasi-static N-vs-mm at three depths equals F_ref (pen/d_ref)^p s(x, y, pen) within 0.5 %."""
+    depths = np.array([0.001, 0.002, 0.003, 0.004, 0.0045])
+    out = probe(sim, [0.0, 0.0], depths, damping=0.0)
+    pen = -out.x[:, HOLD, 2].mean(1)
+    force = out.contact[:, HOLD, 2].mean(1)
+    law = pressing.static_force(config, 0.0, 0.0, pen)
+    np.testing.assert_allclose(force, law, rtol=5e-3)
+    assert np.all(np.diff(force) > 0)
+    # The numbers of the physical spec, independent of the code: 8 N at 3 mm, p = 1.6.
+    m = config.material
+    s0 = pressing.material_factor(config, 0.0, 0.0, 0.0, np)
+    np.testing.assert_allclose(force / s0, m.force_ref * (pen / m.depth_ref) ** m.exponent, rtol=5e-3)
+    assert 1.0 < force[0] < 2.5 and 15.0 < force[-1] < 25.0
+
+
+def test_force_monotone_and_clearly_nonlinear(sim, config):
+    static = probe(sim, [0.0, 0.0], [0.0045], damping=0.0)
+    pen, rate, fz = -static.x[0, :, 2], -static.v[0, :, 2], static.contact[0, :, 2]
+    loading = (pen > 0) & (rate > 1e-4)
+    assert np.all(np.diff(fz[loading]) > 0) and np.all(np.diff(pen[loading]) > 0)  # monotone in depth
+    out = probe(sim, [0.0, 0.0], [0.0045])
+    pen, rate, fz = -out.x[0, :, 2], -out.v[0, :, 2], out.contact[0, :, 2]
+    touch = pen > 0
+    design = np.stack([pen[touch], rate[touch], np.ones(touch.sum())], 1)
+    coef, *_ = np.linalg.lstsq(design, fz[touch], rcond=None)
+    residual = fz[touch] - design @ coef
+    peak = fz.max()
+    # A linear Kelvin–Voigt fit misses by > 4 % RMS of the peak (measured 5.6 %) ...
+    assert np.sqrt(np.mean(residual**2)) > 0.04 * peak
+    # ... with structure, not noise: the residual is smooth in time (lag-1 autocorrelation
+    # near 1) and convex in depth (the law stiffens; a linear spring cannot).
+    lag1 = np.corrcoef(residual[:-1], residual[1:])[0, 1]
+    assert lag1 > 0.9 and np.polyfit(pen[touch], residual, 2)[0] > 0
+    # The configured law (static + Hunt–Crossley damping) leaves < 1 % of the peak.
+    m = config.material
+    s = pressing.material_factor(config, 0.0, 0.0, pen[touch], np)
+    law = s * (m.force_ref + m.damping * rate[touch]) * (pen[touch] / m.depth_ref) ** m.exponent
+    assert np.sqrt(np.mean((fz[touch] - law) ** 2)) < 0.01 * peak
+
+
+def test_loading_differs_from_unloading(sim):
+    out = probe(sim, [0.0, 0.0], [0.003], press=0.4, lift=0.4)
+    pen, rate, fz = -out.x[0, :, 2], -out.v[0, :, 2], out.contact[0, :, 2]
+    probe_depth = 0.0015
+    load = (rate > 1e-3) & (pen > 0)
+    unload = (rate < -1e-3) & (pen > 0)
+    f_load = np.interp(probe_depth, pen[load], fz[load])
+    order = np.argsort(pen[unload])
+    f_unload = np.interp(probe_depth, pen[unload][order], fz[unload][order])
+    assert f_load > 1.3 * f_unload  # measured ≈ 1.9× at ±10 mm/s
+    # With zero damping the two branches coincide (the loop is viscous, not numerical).
+    out0 = probe(sim, [0.0, 0.0], [0.003], damping=0.0, press=0.4, lift=0.4)
+    pen0, rate0, f0 = -out0.x[0, :, 2], -out0.v[0, :, 2], out0.contact[0, :, 2]
+    l0, u0 = (rate0 > 1e-3) & (pen0 > 0), (rate0 < -1e-3) & (pen0 > 0)
+    o0 = np.argsort(pen0[u0])
+    assert abs(np.interp(probe_depth, pen0[l0], f0[l0]) / np.interp(probe_depth, pen0[u0][o0], f0[u0][o0]) - 1) < 0.03
+
+
+def test_stiffness_differs_over_surface(sim, config):
+    soft, stiff, inclusion = (-0.03, 0.008), (0.015, 0.004), tuple(config.inclusion.center)
+    outside = (0.0, 0.0)
+    points = np.array([soft, stiff, soft, stiff, outside, inclusion, outside, inclusion])
+    depths = np.array([0.002, 0.002, 0.004, 0.004, 0.0015, 0.0015, 0.0045, 0.0045])
+    out = probe(sim, points, depths, damping=0.0)
+    pen = -out.x[:, HOLD, 2].mean(1)
+    force = out.contact[:, HOLD, 2].mean(1)
+    law = pressing.static_force(config, points[:, 0], points[:, 1], pen)
+    np.testing.assert_allclose(force, law, rtol=5e-3)
+    # Force per unit law-at-nominal stiffness = the local stiffness s(x, y, pen).
+    m = config.material
+    s = force / (m.force_ref * (pen / m.depth_ref) ** m.exponent)
+    assert s[1] / s[0] > 1.5 and s[3] / s[2] > 1.5  # field: soft vs stiff region
+    # The inclusion is felt only deep: shallow ≈ field only, deep ≈ (1 + gain) more.
+    field = pressing.material_factor(config, points[:, 0], points[:, 1], 0.0, np)
+    shallow, deep = s[5] / field[5], s[7] / field[7]
+    assert shallow < 1.3 and deep > 1 + 0.7 * config.inclusion.gain and deep - shallow > 0.8
+    assert abs(s[6] / field[6] - 1) < 0.01
+
+
+def test_depth_levels_distinct(dataset, config):
+    pen = -dataset.x[..., 2]
+    hold = pen.max(1)  # deepest achieved penetration per trial
+    level = dataset.depth_level
+    np.testing.assert_array_equal(level, np.repeat([0, 1, 2], config.trials.per_level))
+    for lo, hi in ((0, 1), (1, 2)):
+        assert hold[level == lo].max() < hold[level == hi].min()
+    peak = dataset.contact_force[..., 2].max(1)
+    medians = [np.median(peak[level == k]) for k in range(3)]
+    assert medians[0] < medians[1] < medians[2]
+    assert 1.0 < medians[0] and medians[2] < 60.0  # a fingertip F/T range: up to tens of N
+
+
+def test_vmapped_equals_single_trial(sim, config):
+    """Equal up to float32 re-association between the two compiled programs (measured 3e-3 N)."""
+    traj, mat = pressing.sample_trials(config, jax.random.key(3))
+    batched = sim.batched(traj, mat)
+    single = jax.jit(sim.rollout)
+    for i in (0, 5, 11):
+        one = single(*jax.tree.map(lambda a: a[i], (traj, mat)))
+        np.testing.assert_allclose(batched.x[i], one.x, atol=1e-6)
+        np.testing.assert_allclose(batched.v[i], one.v, atol=1e-4)
+        for name in ("ft", "contact"):
+            peak = np.abs(getattr(one, name)).max()
+            np.testing.assert_allclose(getattr(batched, name)[i], getattr(one, name), atol=0.01 + 1e-3 * peak,
+                                       err_msg=name)
+
+
+def test_mjx_matches_c_mujoco(sim, config):
+    """Tolerance: position 1e-6 m, velocity 1e-4 m/s, forces 0.02 N + 0.2 % of the peak."""
+    traj, mat = pressing.sample_trials(config, jax.random.key(11))
+    mjx_out = sim.batched(traj, mat)
+    for i in (0, 6, 11):  # one trial per depth level
+        ref = pressing.rollout_c(sim, *jax.tree.map(lambda a: a[i], (traj, mat)))
+        np.testing.assert_allclose(mjx_out.x[i], ref.x, atol=1e-6)
+        np.testing.assert_allclose(mjx_out.v[i], ref.v, atol=1e-4)
+        for name in ("ft", "contact"):
+            peak = np.abs(getattr(ref, name)).max()
+            np.testing.assert_allclose(getattr(mjx_out, name)[i], getattr(ref, name), atol=0.02 + 2e-3 * peak,
+                                       err_msg=name)
+        assert np.abs(ref.contact[:, 2]).max() > 1.0  # the comparison covers real contact
+
+
+def test_deterministic_from_seed(dataset, config, sim):
+    again = simulate(config, 7, simulator=sim, progress=False)
+    for name in ("x", "v", "force", "contact_force"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(dataset, name))
+    other = simulate(config, 8, simulator=sim, progress=False)
+    assert not np.allclose(other.x, dataset.x)
+
+
+def test_chunking_gives_same_trials(dataset, config, sim):
+    traj, mat = pressing.sample_trials(config, jax.random.split(jax.random.key(7))[0])
+    whole = pressing.run_batched(sim, traj, mat, progress=False)
+    np.testing.assert_array_equal(whole.x, dataset.x)
+    # A trial's parameters depend only on its index, not on the batch it is drawn with.
+    bigger = load_pressing_config({**config.to_dict(), "trials": {"per_level": 6, "duration": 2.0}})
+    t2, _ = pressing.sample_trials(bigger, jax.random.key(0))
+    t1, _ = pressing.sample_trials(config, jax.random.key(0))
+    np.testing.assert_array_equal(t1.start[:4], t2.start[:4])
+
+
+def test_sensor_model(dataset, config):
+    noise = dataset.force - dataset.contact_force
+    # Residual = −m(a − g) + bias + drift·t + white noise: detrend per trial, compare to σ.
+    t = np.arange(dataset.n_samples) * dataset.dt
+    free = dataset.x[..., 2] > 1e-3  # resting above the block: no inertia, no contact
+    resid = []
+    for i in range(dataset.n_trials):
+        r = noise[i, free[i], 0]
+        resid.append(r - np.polyval(np.polyfit(t[free[i]], r, 1), t[free[i]]))
+    std = np.std(np.concatenate(resid))
+    assert abs(std - config.sensor.noise_std) < 0.2 * config.sensor.noise_std
+    bias = noise[:, :5, 0].mean(1)
+    assert np.std(bias) > 0.3 * config.sensor.bias_std  # per-trial offsets differ
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ({"pressing": {"depths": [-0.001, 0.002, 0.003]}}, "pressing.depths"),
+        ({"pressing": {"depths": [0.002, 0.004, 0.015]}}, "pressing.depths"),
+        ({"physics": {"dt": 0.005}}, "physics.dt"),
+        ({"material": {"damping": -1}}, "material.damping"),
+        ({"material": {"dampingg": 1}}, "material.dampingg"),
+        ({"robot": {"kp_z": "stiff"}}, "robot.kp_z"),
+        ({"trials": {"per_level": 2.5}}, "trials.per_level"),
+        ({"physics": {"sample_dt": 0.0015}}, "physics.sample_dt"),
+        ({"sensor": 3}, "sensor"),
+    ],
+)
+def test_bad_config_refused(override, key):
+    with pytest.raises(ValueError, match=f"^{key}"):
+        load_pressing_config(override)
+
+
+def test_bad_config_message_and_block_thickness():
+    with pytest.raises(ValueError, match=r"^material\.damping: must be >= 0, got -1$"):
+        load_pressing_config({"material": {"damping": -1}})
+    with pytest.raises(ValueError, match="block thickness"):
+        load_pressing_config({"block": {"thickness": 0.008}})
+    assert load_pressing_config(PAPER).n_trials == 150
+    assert load_pressing_config(PAPER) == PressingConfig()  # the YAML spells out the defaults
+
+
+def test_cli_simulate(tmp_path, dataset, capsys):
+    out = tmp_path / "small.npz"
+    assert cli.main(["simulate", str(SMALL), "--out", str(out), "--seed", "7"]) == 0
+    loaded = Trials.load(out)
+    np.testing.assert_array_equal(loaded.force, dataset.force)
+    assert loaded.config["trials"]["per_level"] == 4
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("physics:\n  dt: 0.005\n")
+    assert cli.main(["simulate", str(bad), "--out", str(out)]) == 2
+    assert cli.main(["simulate", str(tmp_path / "missing.yaml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "physics.dt: unstable time step" in err and "Traceback" not in err
