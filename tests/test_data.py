@@ -1,0 +1,86 @@
+"""Tests of the Trials container and its .npz format."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fuzzyjax.data import Trials
+
+
+def make_trials(n=4, T=5, seed=0) -> Trials:
+    rng = np.random.default_rng(seed)
+    arr = lambda: rng.normal(size=(n, T, 3)).astype(np.float32)  # noqa: E731
+    return Trials(
+        x=arr(), v=arr(), force=arr(), depth_level=np.array([0, 1, 2, 1][:n], np.int32), dt=0.01,
+        contact_force=arr(), material={"force_ref": rng.uniform(7, 9, n), "exponent": np.full(n, 1.6)},
+        metadata=json.dumps({"config": {"trials": {"per_level": 1}}, "fuzzyjax_version": "test"}),
+    )
+
+
+def test_save_load_round_trip(tmp_path):
+    trials = make_trials()
+    path = tmp_path / "t.npz"
+    trials.save(path)
+    with np.load(path) as f:
+        assert sorted(f.files) == sorted(["x", "v", "force", "depth_level", "dt", "contact_force",
+                                          "material_force_ref", "material_exponent", "metadata"])
+        assert f["dt"].shape == () and f["metadata"].dtype.kind == "U"
+    loaded = Trials.load(path)
+    for name in ("x", "v", "force", "contact_force", "depth_level"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(trials, name))
+        assert getattr(loaded, name).dtype == getattr(trials, name).dtype
+    assert loaded.dt == trials.dt and loaded.metadata == trials.metadata
+    assert loaded.material.keys() == trials.material.keys()
+    np.testing.assert_array_equal(loaded.material["force_ref"], trials.material["force_ref"])
+    assert loaded.config == {"trials": {"per_level": 1}}
+
+
+def test_save_keeps_exact_path(tmp_path):
+    path = tmp_path / "data.bin"  # np.savez would append ".npz" to a plain string path
+    make_trials().save(str(path))
+    assert path.exists() and Trials.load(path).n_trials == 4
+
+
+def test_subset():
+    trials = make_trials()
+    sub = trials.subset(trials.depth_level == 1)
+    assert sub.n_trials == 2 and sub.n_samples == 5
+    np.testing.assert_array_equal(sub.x, trials.x[[1, 3]])
+    np.testing.assert_array_equal(sub.material["force_ref"], trials.material["force_ref"][[1, 3]])
+    np.testing.assert_array_equal(trials.subset(slice(0, 1)).force, trials.force[:1])
+
+
+@pytest.mark.parametrize("drop", ["x", "force", "dt", "metadata", "depth_level"])
+def test_load_missing_key(tmp_path, drop):
+    path = tmp_path / "t.npz"
+    make_trials().save(path)
+    with np.load(path) as f:
+        contents = {k: f[k] for k in f.files if k != drop}
+    np.savez(path, **contents)
+    with pytest.raises(ValueError, match=f"missing key '{drop}'"):
+        Trials.load(path)
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("v", np.zeros((4, 6, 3)), "key 'v' must have shape"),
+        ("x", np.zeros((4, 5, 2)), "key 'x' must have shape"),
+        ("depth_level", np.array([0, 1, 2, 3]), "key 'depth_level' must be in"),
+        ("depth_level", np.zeros(4), "key 'depth_level' must be ints"),
+        ("material_exponent", np.ones(3), "key 'material_exponent' must have shape"),
+        ("dt", np.zeros(2), "key 'dt' must be a scalar"),
+        ("metadata", np.asarray("not json"), "key 'metadata' must be a JSON string"),
+        ("extra", np.zeros(1), "unexpected key 'extra'"),
+    ],
+)
+def test_load_bad_contents(tmp_path, key, value, message):
+    path = tmp_path / "t.npz"
+    make_trials().save(path)
+    with np.load(path) as f:
+        contents = {k: f[k] for k in f.files}
+    contents[key] = value
+    np.savez(path, **contents)
+    with pytest.raises(ValueError, match=message):
+        Trials.load(path)
