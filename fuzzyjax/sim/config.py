@@ -278,8 +278,6 @@ def _validate(c: PressingConfig) -> None:
             f"unstable time step: {ph.dt:g} s with stiffest mode ω = {omega:.0f} rad/s "
             f"(ω·dt = {omega * ph.dt:.2f} > 0.8); use dt <= {0.8 / omega:.2e} s",
         )
-    if len(c.inclusion.center) != 2:
-        raise _err("inclusion.center", "must be [x, y]")
 
 
 def load_pressing_config(source: str | Path | Mapping | PressingConfig | None = None) -> PressingConfig:

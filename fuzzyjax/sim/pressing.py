@@ -366,17 +366,22 @@ def _make_simulator(config: PressingConfig) -> Simulator:
 
         def sample(d, k):
             t0 = k * (decim * dt)
-            stepped = physics_step(d, t0, traj, material)
-            # ``stepped.sensordata`` is the forward pass at ``d``'s state: record them together.
-            ft_site = stepped.sensordata[i_force:i_force + 3]
-            acc = stepped.sensordata[i_acc:i_acc + 3]
-            out = (d.qpos, d.qvel, -ft_site, finger_mass * acc - ft_site)
 
-            def inner(dd, j):
-                return physics_step(dd, t0 + j * dt, traj, material), None
+            def inner(carry, j):
+                dd, record = carry
+                stepped = physics_step(dd, t0 + j * dt, traj, material)
+                # ``stepped.sensordata`` is the forward pass at ``dd``'s state: record them
+                # together, at the first step of the sample interval.  A select, not a second
+                # copy of the step, keeps a single mjx.step in the compiled program.
+                ft_site = stepped.sensordata[i_force:i_force + 3]
+                acc = stepped.sensordata[i_acc:i_acc + 3]
+                now = (dd.qpos, dd.qvel, -ft_site, finger_mass * acc - ft_site)
+                record = jax.tree.map(lambda a, b: jnp.where(j == 0, a, b), now, record)
+                return (stepped, record), None
 
-            d_next, _ = jax.lax.scan(inner, stepped, jnp.arange(1, decim))
-            return d_next, out
+            empty = (d.qpos, d.qvel, jnp.zeros(3), jnp.zeros(3))
+            (d_next, record), _ = jax.lax.scan(inner, (d, empty), jnp.arange(decim))
+            return d_next, record
 
         _, (x, v, ft, contact) = jax.lax.scan(sample, d0, jnp.arange(n_samples))
         return Rollout(x=x, v=v, ft=ft, contact=contact)
