@@ -29,7 +29,7 @@ material:                # F = s(x, y, pen) · [force_ref (pen/depth_ref)^expone
   depth_ref: 0.003       # [m]
   exponent: 1.6
   damping: 200.0         # [N s/m] viscous coefficient at depth_ref
-  friction: 0.3
+  friction: 1.0          # silicone rubber; >= 0.6 (lower chatters in soft pyramidal contact)
   stiffness_spread: 0.05 # per-trial log-normal σ
   damping_spread: 0.1
 field:                   # s(x, y) = 1 + amplitude sin(2πx/λx + φx) cos(2πy/λy + φy)

@@ -159,6 +159,15 @@ def test_depth_levels_distinct(dataset, config):
     assert 1.0 < medians[0] and medians[2] < 60.0  # a fingertip F/T range: up to tens of N
 
 
+def test_friction_bounded_by_block_coefficient(dataset, config):
+    fz = dataset.contact_force[..., 2]
+    pressed = fz > 1.0
+    ratio = np.abs(dataset.contact_force[..., :2])[pressed].max(-1) / fz[pressed]
+    mu = config.material.friction
+    # The pyramidal cone bounds each tangential axis by μ·Fn (the block's μ, not the tip's).
+    assert ratio.max() <= mu * 1.01 and np.median(ratio) > 0.2 * mu  # scanning drags
+
+
 def test_vmapped_equals_single_trial(sim, config):
     """Equal up to float32 re-association between the two compiled programs (measured 3e-3 N)."""
     traj, mat = pressing.sample_trials(config, jax.random.key(3))

@@ -69,7 +69,9 @@ class MaterialConfig:
     depth_ref: float = _f(0.003, 0.0, lo_open=True, doc="reference depth [m]")
     exponent: float = _f(1.6, 1.0, 4.0, doc="stiffening exponent p: F ∝ depth^p")
     damping: float = _f(200.0, 0.0, doc="viscous coefficient at depth_ref [N s/m]")
-    friction: float = _f(0.3, 0.0, 2.0, doc="Coulomb friction coefficient")
+    # Silicone rubber is grippy (μ ≈ 0.6–1.5).  Below 0.6 the pyramidal soft contact with the
+    # per-step solref rewrite chatters in a steady press (measured: 0.3 N rms at μ = 0.3).
+    friction: float = _f(1.0, 0.6, 2.0, doc="Coulomb friction coefficient")
     stiffness_spread: float = _f(0.05, 0.0, 1.0, doc="per-trial log-normal σ of stiffness")
     damping_spread: float = _f(0.1, 0.0, 1.0, doc="per-trial log-normal σ of damping")
 

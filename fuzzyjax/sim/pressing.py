@@ -28,8 +28,9 @@ footprint and below its depth (``material_factor``).  We chose this over a least
 follow ``pen^p`` for 1 < p < 3 better than about 20 % at shallow depths (measured); the
 per-step ``solref`` rewrite is continuous, costs nothing (mjx-facts) and makes the static
 curve exact, while contact detection, friction cone, constraint solving and the sensor
-reading stay MuJoCo's.  The tip has ``solmix=0`` and a positive ``solref``, so only the
-block's parameters count.
+reading stay MuJoCo's.  The tip has ``solmix=0``, a positive ``solref`` and zero friction,
+so only the block's parameters count (MuJoCo mixes solref by element-wise minimum for the
+direct format and friction by maximum).
 
 Sensor: ``force`` is the F/T reading, the wrench the finger applies to the sensor,
 ``-(parent→finger force)`` = contact force − finger mass · (acceleration − gravity): pressing

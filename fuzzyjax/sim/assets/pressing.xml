@@ -10,8 +10,9 @@
   the time step and the block's solref/solimp from the PressingConfig (values here are only
   placeholders that keep the file loadable on its own).  Only the tip and the block collide
   (every other geom has contype = conaffinity = 0); the tip has solmix = 0 so the contact
-  takes the block's solimp, and its positive solref loses the element-wise minimum against
-  the block's direct (negative) solref, so only the block's material parameters count.
+  takes the block's solimp, its positive solref loses the element-wise minimum against
+  the block's direct (negative) solref, and its zero friction loses the element-wise maximum,
+  so only the block's material parameters count.
 -->
 <mujoco model="pressing">
   <compiler angle="radian" autolimits="true"/>
@@ -43,7 +44,7 @@
             <geom name="finger_shaft" type="capsule" fromto="0 0 0.004 0 0 0.03" size="0.003"
                   rgba="0.3 0.3 0.35 1"/>
             <geom name="tip" type="sphere" size="0.005" rgba="0.2 0.2 0.8 1"
-                  contype="1" conaffinity="1" solmix="0"/>
+                  contype="1" conaffinity="1" solmix="0" friction="0 0 0"/>
             <site name="ft" pos="0 0 0.03" size="0.004"/>
           </body>
         </body>
