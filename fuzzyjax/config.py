@@ -21,6 +21,7 @@ from .polynomial import MAX_DEGREE
 OPTIMIZERS = ("adam", "adamw", "sgd")
 LOSSES = ("mse", "huber")
 PARAM_GROUPS = ("centres", "spreads", "consequents", "type_reduction")
+MODEL_NAMES = ("lkv", "ts", "pfmb", "it2pfmbl", "it2pfmbl_ls")  # see fuzzyjax.baselines
 
 
 def _check(cond: bool, path: str, msg: str) -> None:
@@ -99,7 +100,8 @@ class FinetuneConfig:
     optimizer: str = "adam"
     loss: str = "mse"
     huber_delta: float = 1.0  # in units of the output scale, for loss="huber"
-    batch_size: int | None = None  # None: full batch
+    batch_size: int | None = None  # None: full batch; else minibatches drawn by sample weight
+    steps_per_epoch: int | None = None  # minibatch steps per epoch; None: ceil(N / batch_size)
     val_fraction: float = 0.2  # random validation split when no val_weights are given
     patience: int = 50
     freeze: tuple[str, ...] = ()
@@ -113,6 +115,8 @@ class FinetuneConfig:
         _check(self.huber_delta > 0, f"{path}.huber_delta", f"must be > 0, got {self.huber_delta}")
         _check(self.batch_size is None or self.batch_size >= 1, f"{path}.batch_size",
                f"must be null or >= 1, got {self.batch_size}")
+        _check(self.steps_per_epoch is None or (self.batch_size is not None and self.steps_per_epoch >= 1),
+               f"{path}.steps_per_epoch", f"must be null, or >= 1 together with batch_size, got {self.steps_per_epoch}")
         _check(0 <= self.val_fraction < 1, f"{path}.val_fraction", f"must be in [0, 1), got {self.val_fraction}")
         _check(self.patience >= 1, f"{path}.patience", f"must be >= 1, got {self.patience}")
         for g in self.freeze:
@@ -133,6 +137,96 @@ class FitConfig:
         prefix = f"{path}." if path else ""
         for f in dataclasses.fields(self):
             getattr(self, f.name).validate(prefix + f.name)
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """Where the trials come from: ``path`` if it exists, else simulated from ``simulate``
+    (a pressing config) with ``seed`` and saved to ``path``."""
+
+    path: str = "data/pressing.npz"
+    simulate: str = "configs/pressing.yaml"
+    seed: int = 0
+
+    def validate(self, path: str = "data") -> None:
+        _check(bool(self.path), f"{path}.path", "must not be empty")
+
+
+def _check_models(models, batch_size, path: str) -> None:
+    prefix = f"{path}." if path else ""
+    _check(len(models) > 0, f"{prefix}models", "must not be empty")
+    for m in models:
+        _check(m in MODEL_NAMES, f"{prefix}models", f"unknown model {m!r}; allowed: {MODEL_NAMES}")
+    _check(batch_size is None or batch_size >= 1, f"{prefix}batch_size", f"must be null or >= 1, got {batch_size}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """The few-shot sweep: every fraction x seed x model (see ``experiments/fewshot.py``)."""
+
+    fractions: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9)
+    seeds: int = 10
+    models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl")
+    batch_size: int | None = 10  # sweep points vmapped at once (memory bound)
+    output: str = "results/fewshot"
+
+    def validate(self, path: str = "sweep") -> None:
+        _check(len(self.fractions) > 0, f"{path}.fractions", "must not be empty")
+        for f in self.fractions:
+            _check(0 < f < 1, f"{path}.fractions", f"each must be in (0, 1), got {f}")
+        _check(self.seeds >= 1, f"{path}.seeds", f"must be >= 1, got {self.seeds}")
+        _check_models(self.models, self.batch_size, path)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustnessConfig:
+    """Corruption of the *training* forces for the robustness column of the comparison."""
+
+    noise_std: float = 0.5  # [N] extra white noise
+    outlier_fraction: float = 0.05
+    outlier_scale: float = 10.0  # [N] outliers are uniform in +-outlier_scale
+
+    def validate(self, path: str = "robustness") -> None:
+        _check(self.noise_std >= 0, f"{path}.noise_std", f"must be >= 0, got {self.noise_std}")
+        _check(0 <= self.outlier_fraction < 1, f"{path}.outlier_fraction",
+               f"must be in [0, 1), got {self.outlier_fraction}")
+        _check(self.outlier_scale >= 0, f"{path}.outlier_scale", f"must be >= 0, got {self.outlier_scale}")
+
+
+@dataclasses.dataclass(frozen=True)
+class FewshotConfig:
+    data: DataConfig = DataConfig()
+    sweep: SweepConfig = SweepConfig()
+    fit: FitConfig = FitConfig()
+
+    def validate(self, path: str = "") -> "FewshotConfig":
+        for f in dataclasses.fields(self):
+            getattr(self, f.name).validate(f.name)
+        _check(self.fit.clustering.n_rules is not None, "fit.clustering.n_rules",
+               "a sweep needs a fixed rule count")
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareConfig:
+    data: DataConfig = DataConfig()
+    fraction: float = 0.1
+    seeds: int = 10
+    models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl_ls", "it2pfmbl")
+    batch_size: int | None = 10
+    robustness: RobustnessConfig = RobustnessConfig()
+    output: str = "results/compare"
+    fit: FitConfig = FitConfig()
+
+    def validate(self, path: str = "") -> "CompareConfig":
+        _check(0 < self.fraction < 1, "fraction", f"must be in (0, 1), got {self.fraction}")
+        _check(self.seeds >= 1, "seeds", f"must be >= 1, got {self.seeds}")
+        _check_models(self.models, self.batch_size, "")
+        for name in ("data", "robustness", "fit"):
+            getattr(self, name).validate(name)
+        _check(self.fit.clustering.n_rules is not None, "fit.clustering.n_rules",
+               "a sweep needs a fixed rule count")
         return self
 
 

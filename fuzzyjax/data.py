@@ -125,3 +125,41 @@ def _validate(t: Trials) -> None:
         json.loads(t.metadata)
     except json.JSONDecodeError as e:
         raise ValueError(f"key 'metadata' must be a JSON string ({e})") from None
+
+
+def stratified_split(levels: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """Training mask ``(trials,)`` bool: ``round(fraction * trials)`` trials (at least 1, at most
+    ``trials - 1``), allocated over the depth levels in proportion to their sizes (largest
+    remainder, ties broken at random), drawn from ``seed``. The rest is the test set."""
+    levels = np.asarray(levels)
+    n = levels.size
+    if not 0 < fraction < 1:
+        raise ValueError(f"fraction: must be in (0, 1), got {fraction}")
+    if n < 2:
+        raise ValueError(f"levels: need at least 2 trials to split, got {n}")
+    rng = np.random.default_rng(seed)
+    n_train = min(max(1, round(fraction * n)), n - 1)
+    groups = np.unique(levels)
+    sizes = np.array([(levels == g).sum() for g in groups])
+    share = n_train * sizes / n
+    alloc = np.floor(share).astype(int)
+    order = np.lexsort((rng.permutation(groups.size), -(share - alloc)))
+    alloc[order[: n_train - alloc.sum()]] += 1
+    mask = np.zeros(n, bool)
+    for g, k in zip(groups, alloc):
+        mask[rng.choice(np.flatnonzero(levels == g), size=k, replace=False)] = True
+    return mask
+
+
+def dynamics_dataset(trials: Trials):
+    """The learner's view of ``trials``: premise, signal and target per sample, by trial.
+
+    Returns ``z: (trials, T-1, 3n)``, ``u: (trials, T-1, 3n+1)`` (see
+    :func:`fuzzyjax.dynamics_inputs`) and ``y: (trials, T-1, m)`` the measured force at ``k``.
+    """
+    import jax
+
+    from .polynomial import dynamics_inputs
+
+    z, u = jax.vmap(lambda x, v: dynamics_inputs(x, v, trials.dt))(trials.x, trials.v)
+    return np.asarray(z), np.asarray(u), np.asarray(trials.force[:, :-1])

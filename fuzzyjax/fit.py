@@ -58,27 +58,32 @@ def fit_scaler(z, u, y, w) -> Scaler:
     )
 
 
-def initial_centres(z, weights, config: FitConfig, key) -> np.ndarray:
+def sample_centres(z, weights, n_rules: int, key) -> jax.Array:
+    """``n_rules`` distinct training samples, drawn with probability ``weights``, as initial
+    centres ``(n_rules, d)`` in standardised premise units. Jit- and vmap-able (sweeps)."""
+    scaler = fit_scaler(z, z[:, :1], z[:, :1], weights)
+    idx = jax.random.choice(key, z.shape[0], (n_rules,), replace=False, p=weights / jnp.sum(weights))
+    return ((z - scaler.z_mean) / scaler.z_scale)[idx]
+
+
+def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
     """Initial rule centres ``(R, d)`` in standardised premise units (runs outside jit).
 
     With ``clustering.n_rules`` unset, subtractive clustering picks the count (capped at
-    ``max_rules``); otherwise ``n_rules`` centres are drawn by weighted sampling from the data,
-    which fuzzy c-means then refines inside :func:`fit_rules`.
+    ``max_rules``); otherwise :func:`sample_centres` draws ``n_rules`` of the data, which fuzzy
+    c-means then refines inside :func:`fit_rules`.
     """
     c = config.clustering
     z = jnp.asarray(z)
-    w = jnp.asarray(weights)
+    w = jnp.asarray(weights, z.dtype)
+    if c.n_rules is not None:
+        return sample_centres(z, w, c.n_rules, key)
     scaler = fit_scaler(z, z[:, :1], z[:, :1], w)
     z_std = np.asarray((z - scaler.z_mean) / scaler.z_scale)
-    if c.n_rules is None:
-        seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
-        return np.asarray(clustering.subtractive(
-            z_std, c.radius, squash=c.squash, accept_ratio=c.accept_ratio,
-            reject_ratio=c.reject_ratio, max_clusters=c.max_rules, weights=np.asarray(w), seed=seed))
-    p = np.asarray(w, np.float64)
-    idx = np.random.default_rng(int(jax.random.randint(key, (), 0, 2**31 - 1))).choice(
-        z_std.shape[0], size=c.n_rules, replace=False, p=p / p.sum())
-    return z_std[idx]
+    seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
+    return jnp.asarray(clustering.subtractive(
+        z_std, c.radius, squash=c.squash, accept_ratio=c.accept_ratio, reject_ratio=c.reject_ratio,
+        max_clusters=c.max_rules, weights=np.asarray(w), seed=seed), z.dtype)
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
@@ -191,7 +196,7 @@ def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weig
         raise ValueError(f"clustering.n_rules: {n_rules} rules need at least as many selected samples, got {n_active}")
     key = _as_key(key)
     k_struct, k_fit = jax.random.split(key)
-    centres0 = jnp.asarray(initial_centres(z, w + vw, config, k_struct), z.dtype)
+    centres0 = initial_centres(z, w + vw, config, k_struct)
     params, info = fit_rules(z, y, u, w, vw, centres0, k_fit, config)
     few = np.asarray(info.effective_samples)
     need = info.n_coefficients * (1 if config.lstsq.mode == "local" else params.n_rules)

@@ -1,8 +1,8 @@
 """Robust, ridge-regularised weighted least squares for the rule consequents.
 
 The systems are solved through the normal equations after Jacobi (column) scaling, with a
-relative ridge ``lambda * I`` on the scaled matrix: always symmetric positive definite, so rank
-deficiency or too few samples give a regularised answer, never NaN. Robustness: Huber loss by
+relative ridge ``lambda * I`` on the scaled matrix and eigenvalues floored at ``lambda``, so rank
+deficiency, rounding or too few samples give a regularised answer, never NaN. Robustness: Huber loss by
 iteratively reweighted least squares (IRLS), the residual scale re-estimated each iteration by
 the weighted median absolute residual (MAD).
 """
@@ -20,20 +20,23 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     """Minimise ``sum_i w_i (y_i - X_i theta)^2 + ridge * sum_k A_kk theta_k^2``.
 
     ``X: (N, K)``, ``y: (N,)``, ``w: (N,)`` nonnegative; ``A = X^T W X``. Returns ``theta: (K,)``.
-    Forming ``A`` squares the condition number (polynomials over a small cluster are nearly
-    collinear), so ``refine`` steps of iterative refinement recompute the gradient of the
-    least-squares objective from ``X`` itself and correct the Cholesky solution.
+    The scaled system is solved by a symmetric eigendecomposition with eigenvalues floored at
+    ``ridge``: rounding can make a nearly singular float32 ``A`` indefinite, where a Cholesky
+    factorisation would return NaN. Forming ``A`` squares the condition number (polynomials
+    over a small cluster are nearly collinear), so ``refine`` steps of iterative refinement
+    recompute the gradient of the least-squares objective from ``X`` itself.
     """
     Xw = X * w[:, None]
     A = X.T @ Xw
     d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0)) + jnp.finfo(X.dtype).tiny ** 0.25
     Xs, Xws = X / d, Xw / d
-    As = A / (d[:, None] * d[None, :]) + ridge * jnp.eye(A.shape[0], dtype=A.dtype)
-    chol = (jnp.linalg.cholesky(As), True)
-    theta_s = jax.scipy.linalg.cho_solve(chol, Xws.T @ y)
+    evals, evecs = jnp.linalg.eigh(A / (d[:, None] * d[None, :]))
+    inv = 1.0 / jnp.maximum(evals + ridge, ridge)
+    solve = lambda b: evecs @ (inv * (evecs.T @ b))  # noqa: E731
+    theta_s = solve(Xws.T @ y)
     for _ in range(refine):
         grad = Xws.T @ (y - Xs @ theta_s) - ridge * theta_s
-        theta_s = theta_s + jax.scipy.linalg.cho_solve(chol, grad)
+        theta_s = theta_s + solve(grad)
     return theta_s / d
 
 

@@ -112,18 +112,19 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig) -> TrainState:
         if idx is None:
             value, g = grad_fn(params, batch.z, batch.u, batch.y, batch.train_w, cfg)
         else:
-            value, g = grad_fn(params, batch.z[idx], batch.u[idx], batch.y[idx], batch.train_w[idx], cfg)
+            value, g = grad_fn(params, batch.z[idx], batch.u[idx], batch.y[idx], jnp.ones(idx.shape, batch.y.dtype), cfg)
         updates, opt_state = opt.update(g, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), value
 
     n = batch.z.shape[0]
-    if cfg.batch_size is None or cfg.batch_size >= n:
-        (params, opt_state), value = step((state.params, state.opt_state), None)
-        train_loss = value
+    if cfg.batch_size is None:
+        (params, opt_state), train_loss = step((state.params, state.opt_state), None)
     else:
-        n_batches = -(-n // cfg.batch_size)
-        perm = jax.random.permutation(sub, n)
-        idx = perm[jnp.arange(n_batches * cfg.batch_size) % n].reshape(n_batches, cfg.batch_size)
+        # draw minibatches in proportion to the sample weights: zero-weight rows (other trials
+        # of a sweep point) cost nothing, and the expected minibatch loss is the weighted loss
+        steps = cfg.steps_per_epoch or -(-n // cfg.batch_size)
+        p = batch.train_w / jnp.sum(batch.train_w)
+        idx = jax.random.choice(sub, n, (steps, cfg.batch_size), replace=True, p=p)
         (params, opt_state), values = jax.lax.scan(step, (state.params, state.opt_state), idx)
         train_loss = values.mean()
 

@@ -1,0 +1,74 @@
+"""The comparison models of the force experiment, all as configurations of one fuzzy model.
+
+Every model shares the premise ``z = [x, v, v(k+1)]`` and the signal vector
+``u = [a, v, x, 1]`` of :func:`fuzzyjax.dynamics_inputs` (``a = (v(k+1) - v(k)) / dT``), and is
+fitted and evaluated through the same :func:`fuzzyjax.fit_rules` / ``predict`` path:
+
+- ``lkv`` — linear Kelvin–Voigt, ``F = K x + C v + f`` with full ``n x n`` matrices ``K, C``
+  (cross-axis terms included), by plain least squares: one rule, degree 0, ``u = [v, x, 1]``.
+- ``ts`` — type-1 Takagi–Sugeno fuzzy model with first-order consequents
+  ``F = M_l a + C_l v + K_l x + f_l`` (constant matrices per rule), same clustering.
+- ``pfmb`` — type-1 polynomial fuzzy model: the same consequents with every matrix element a
+  polynomial in ``z`` (the paper's model without the type-2 interval).
+- ``it2pfmbl`` — the full IT2 model (LS initialisation + gradient fine-tuning);
+  ``it2pfmbl_ls`` the same after the LS initialisation only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .config import MODEL_NAMES, FinetuneConfig, FitConfig, LstsqConfig
+
+_SIGNAL_BLOCKS = ("accel", "velocity", "position", "const")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelSpec:
+    """A named model: its fit configuration and which blocks of ``u`` it uses."""
+
+    name: str
+    config: FitConfig
+    signal: tuple[str, ...] = _SIGNAL_BLOCKS
+
+    def columns(self, n: int) -> np.ndarray:
+        """Indices into the dynamics signal ``u: (N, 3n+1)`` for a system with ``n`` axes."""
+        start = {"accel": 0, "velocity": n, "position": 2 * n, "const": 3 * n}
+        size = {"accel": n, "velocity": n, "position": n, "const": 1}
+        return np.concatenate([np.arange(start[b], start[b] + size[b]) for b in self.signal])
+
+
+def model_spec(name: str, base: FitConfig) -> ModelSpec:
+    """The spec of model ``name`` (see :data:`MODEL_NAMES`), derived from the IT2 config ``base``.
+
+    The fuzzy baselines keep ``base``'s clustering, LS and fine-tuning settings so that the
+    comparison isolates what each model adds (polynomial consequents, the type-2 interval).
+    """
+    rep = dataclasses.replace
+    if name == "lkv":
+        return ModelSpec(name, rep(base,
+                                   clustering=rep(base.clustering, n_rules=1),
+                                   model=rep(base.model, membership="gauss", degree=0),
+                                   lstsq=LstsqConfig(huber_delta=None, ridge=base.lstsq.ridge),
+                                   finetune=FinetuneConfig(epochs=0)),
+                         signal=("velocity", "position", "const"))
+    if name == "ts":
+        return ModelSpec(name, rep(base, model=rep(base.model, membership="gauss", degree=0)))
+    if name == "pfmb":
+        return ModelSpec(name, rep(base, model=rep(base.model, membership="gauss")))
+    if name == "it2pfmbl":
+        return ModelSpec(name, base)
+    if name == "it2pfmbl_ls":
+        return ModelSpec(name, rep(base, finetune=rep(base.finetune, epochs=0)))
+    raise ValueError(f"model: unknown {name!r}; allowed: {MODEL_NAMES}")
+
+
+def kelvin_voigt_coefficients(params, n: int):
+    """``(K (m, n), C (m, n), f (m,))`` of a fitted ``lkv`` model, in physical units."""
+    if params.n_rules != 1 or params.degree != 0 or params.n_signal != 2 * n + 1:
+        raise ValueError("params: not an lkv model (1 rule, degree 0, u = [v, x, 1])")
+    s = params.scaler
+    coef = np.asarray(params.theta[0]) * np.asarray(s.y_scale)[:, None] / np.asarray(s.u_scale)[None, :]
+    return coef[:, n:2 * n], coef[:, :n], coef[:, 2 * n]
