@@ -88,3 +88,13 @@ def karnik_mendel_iterative(w_lo: np.ndarray, w_hi: np.ndarray, y: np.ndarray, m
         return new
 
     return solve(True), solve(False)
+
+
+def predict_interval_km(p: dict, z: np.ndarray, u: np.ndarray):
+    """Karnik–Mendel output interval ``(lower, upper)``, each ``(N, m)``, by the iterative KM of
+    :func:`karnik_mendel_iterative` on each output."""
+    lo, hi = firing_interval(p, z)
+    y = rule_outputs(p, z, u)  # (N, R, m)
+    bounds = [karnik_mendel_iterative(lo, hi, y[:, :, j]) for j in range(y.shape[2])]
+    lower, upper = (np.stack(b, axis=1) * p["y_scale"] for b in zip(*bounds))
+    return lower, upper
