@@ -1,0 +1,224 @@
+"""Rerun recordings (``.rrd``) of test trials and training, for browsing in the Rerun viewer.
+
+Entity tree of one recording::
+
+    trials/<depth>/<name>/force/<axis>/{measured,predicted,lower,upper,error}   on "time" (s)
+    trials/<depth>/<name>/position          x, y, z series                     on "time"
+    trials/<depth>/<name>/press_depth                                           on "time"
+    trials/<depth>/<name>/firing/rule_<l>   normalised rule firing (sums to 1) on "time"
+    training/loss/{train,val}                                                   on "epoch"
+
+``lower`` / ``upper`` are the IT2 (Karnik–Mendel) output interval, ``error = predicted -
+measured``. Every series is one columnar ``send_columns`` call (no Python loop over samples),
+sent to a recording stream created for the call rather than rerun's global one, so calls do
+not interfere.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import uuid
+import warnings
+from pathlib import Path
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .model import Params, normalized_firing_one, predict, predict_interval
+
+FORCE_SERIES = ("measured", "predicted", "lower", "upper", "error")
+_STYLE = {  # (colour, width) per force series: the band in a light tint of the prediction
+    "measured": ([30, 30, 30], 2.0),
+    "predicted": ([31, 119, 180], 2.0),
+    "lower": ([158, 202, 225], 1.0),
+    "upper": ([158, 202, 225], 1.0),
+    "error": ([214, 39, 40], 1.5),
+}
+
+
+class TrialRecord(NamedTuple):
+    """One trial to record.
+
+    ``t: (T,)`` seconds; ``measured, predicted, lower, upper: (T, m)`` forces (``lower`` /
+    ``upper`` the IT2 band); ``position: (T, 3)`` finger position; ``press_depth: (T,)``;
+    ``firing: (T, R)`` normalised rule firing strengths; ``axis_names``: ``m`` force axis names.
+    """
+
+    name: str
+    depth: str
+    t: np.ndarray
+    measured: np.ndarray
+    predicted: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    position: np.ndarray
+    press_depth: np.ndarray
+    firing: np.ndarray
+    axis_names: tuple[str, ...] = ("x", "y", "z")
+
+
+_firing = jax.jit(jax.vmap(normalized_firing_one, in_axes=(None, 0)))
+
+
+def trial_record(params: Params, z, u, measured, *, name: str, depth: str, t, position, press_depth,
+                 axis_names: tuple[str, ...] = ("x", "y", "z")) -> TrialRecord:
+    """Predict one trial with ``params`` and pack it as a :class:`TrialRecord`.
+
+    ``z: (T, d)`` premises, ``u: (T, q)`` signals (``None``: ``u = 1``), ``measured: (T, m)``.
+    """
+    lower, upper = predict_interval(params, z, u)
+    firing = _firing(params, jnp.asarray(z, params.centres.dtype))
+    return TrialRecord(name, depth, np.asarray(t), np.asarray(measured), np.asarray(predict(params, z, u)),
+                       np.asarray(lower), np.asarray(upper), np.asarray(position), np.asarray(press_depth),
+                       np.asarray(firing), tuple(axis_names))
+
+
+def _checked(trial: TrialRecord) -> TrialRecord:
+    """``trial`` with float64 arrays, after checking that every shape agrees with ``t: (T,)``."""
+    t = np.asarray(trial.t, np.float64)
+    if t.ndim != 1:
+        raise ValueError(f"trial {trial.name!r}: t must have shape (T,), got {t.shape}")
+    n, m = t.shape[0], len(trial.axis_names)
+    firing = np.asarray(trial.firing, np.float64)
+    shapes = dict(measured=(n, m), predicted=(n, m), lower=(n, m), upper=(n, m), position=(n, 3),
+                  press_depth=(n,), firing=(n, firing.shape[-1] if firing.ndim == 2 else -1))
+    out = {}
+    for field, shape in shapes.items():
+        a = np.asarray(getattr(trial, field), np.float64)
+        if a.shape != shape:
+            raise ValueError(f"trial {trial.name!r}: {field} must have shape {shape} "
+                             f"(T from t, m = len(axis_names)), got {a.shape}")
+        out[field] = a
+    return trial._replace(t=t, **out)
+
+
+def _trial_path(trial: TrialRecord) -> str:
+    part = rr.escape_entity_path_part
+    return f"trials/{part(str(trial.depth))}/{part(str(trial.name))}"
+
+
+def _send(rec: rr.RecordingStream, path: str, index: rr.TimeColumn, values: np.ndarray) -> None:
+    """Send a series ``values: (T,)``, or ``k`` series at once as ``(T, k)``, at ``path``."""
+    columns = rr.Scalars.columns(scalars=values.reshape(-1))
+    if values.ndim == 2:
+        columns = columns.partition(np.full(values.shape[0], values.shape[1]))
+    rr.send_columns(path, indexes=[index], columns=columns, recording=rec, strict=True)
+
+
+def _style(rec: rr.RecordingStream, path: str, names, colors=None, widths=None) -> None:
+    rec.log(path, rr.SeriesLines(names=names, colors=colors, widths=widths), static=True, strict=True)
+
+
+def _log_trial(rec: rr.RecordingStream, trial: TrialRecord) -> None:
+    base = _trial_path(trial)
+    time = rr.TimeColumn("time", duration=trial.t)
+    series = dict(measured=trial.measured, predicted=trial.predicted, lower=trial.lower, upper=trial.upper,
+                  error=trial.predicted - trial.measured)
+    for j, axis in enumerate(trial.axis_names):
+        for kind in FORCE_SERIES:
+            path = f"{base}/force/{rr.escape_entity_path_part(axis)}/{kind}"
+            colour, width = _STYLE[kind]
+            _style(rec, path, f"{kind} {axis}", colour, width)
+            _send(rec, path, time, series[kind][:, j])
+    _style(rec, f"{base}/position", ["x", "y", "z"])
+    _send(rec, f"{base}/position", time, trial.position)
+    _style(rec, f"{base}/press_depth", "press depth")
+    _send(rec, f"{base}/press_depth", time, trial.press_depth)
+    for rule in range(trial.firing.shape[1]):
+        _style(rec, f"{base}/firing/rule_{rule}", f"rule {rule}")
+        _send(rec, f"{base}/firing/rule_{rule}", time, trial.firing[:, rule])
+
+
+def _checked_history(loss_history) -> np.ndarray:
+    history = np.asarray(loss_history, np.float64)
+    if history.ndim != 2 or history.shape[1] != 2:
+        raise ValueError(f"loss_history: must have shape (epochs, 2), got {history.shape}")
+    return history
+
+
+def _log_loss(rec: rr.RecordingStream, history: np.ndarray) -> None:
+    """``history: (epochs, 2)`` train / val; row ``k`` is the loss after epoch ``k + 1``."""
+    epochs = np.arange(1, history.shape[0] + 1)
+    for col, name in enumerate(("train", "val")):
+        ran = np.isfinite(history[:, col])  # NaN rows: epochs that never ran (early stopping)
+        if ran.any():
+            path = f"training/loss/{name}"
+            _style(rec, path, f"{name} loss")
+            _send(rec, path, rr.TimeColumn("epoch", sequence=epochs[ran]), history[ran, col])
+
+
+def _trial_tab(trial: TrialRecord) -> rrb.Container:
+    base = _trial_path(trial)
+    axes = [rr.escape_entity_path_part(a) for a in trial.axis_names]
+    force = [rrb.TimeSeriesView(origin=f"{base}/force/{a}", name=f"force {a} (band: IT2 interval)",
+                                contents=[f"$origin/{kind}" for kind in FORCE_SERIES if kind != "error"])
+             for a in axes]
+    error = rrb.TimeSeriesView(origin=f"{base}/force", name="error (predicted - measured)",
+                               contents=[f"$origin/{a}/error" for a in axes])
+    return rrb.Vertical(
+        rrb.Horizontal(*force),
+        rrb.Horizontal(error,
+                       rrb.TimeSeriesView(origin=f"{base}/position", name="finger position"),
+                       rrb.TimeSeriesView(origin=f"{base}/press_depth", name="press depth"),
+                       rrb.TimeSeriesView(origin=f"{base}/firing", name="rule firing")),
+        name=f"{trial.depth}/{trial.name}",
+    )
+
+
+def _blueprint(trials: Sequence[TrialRecord], with_loss: bool, n_tabs: int) -> rrb.Blueprint:
+    """One tab per trial (the first ``n_tabs``; all trials stay in the entity tree) and the loss."""
+    tabs = [_trial_tab(trial) for trial in trials[:n_tabs]]
+    if with_loss:
+        # a time-series view plots against the selected timeline: the loss lives on "epoch"
+        tabs.append(rrb.TimeSeriesView(origin="training/loss", name="training loss (timeline: epoch)"))
+    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline="time"), collapse_panels=False)
+
+
+def _open_viewer(path: Path) -> None:
+    if importlib.util.find_spec("rerun_cli") is None:
+        warnings.warn(f"the Rerun viewer is not installed; open {path} with `rerun {path}`", stacklevel=3)
+        return
+    subprocess.Popen([sys.executable, "-m", "rerun_cli", str(path)], start_new_session=True,
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def write_recording(path, trials: Sequence[TrialRecord], *, loss_history=None, application_id: str = "fuzzyjax",
+                    spawn: bool = False, blueprint_trials: int = 12) -> Path:
+    """Write one ``.rrd`` with every trial (see the module docstring) and the loss curve.
+
+    ``loss_history: (epochs, 2)`` train / val loss (``TrainState.history``; NaN rows skipped).
+    The blueprint opens one tab per trial for the first ``blueprint_trials`` trials. The file
+    appears complete or not at all (written beside and renamed). ``spawn=True`` also opens it in
+    the Rerun viewer when one is installed. Returns the path.
+    """
+    path = Path(path)
+    trials = [_checked(trial) for trial in trials]
+    history = None if loss_history is None else _checked_history(loss_history)
+    seen = set()
+    for trial in trials:
+        if _trial_path(trial) in seen:
+            raise ValueError(f"trials: two trials share depth {trial.depth!r} and name {trial.name!r}")
+        seen.add(_trial_path(trial))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+    rec.save(partial, default_blueprint=_blueprint(trials, history is not None, blueprint_trials))
+    try:
+        for trial in trials:
+            _log_trial(rec, trial)
+        if history is not None:
+            _log_loss(rec, history)
+        rec.flush()
+    finally:
+        rr.disconnect(recording=rec)  # closes the file sink and writes the footer (chunk manifest)
+    os.replace(partial, path)
+    if spawn:
+        _open_viewer(path)
+    return path
