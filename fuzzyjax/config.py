@@ -79,7 +79,7 @@ class ModelConfig:
 @dataclasses.dataclass(frozen=True)
 class LstsqConfig:
     mode: str = "local"
-    ridge: float = 1e-6
+    ridge: float = 1e-3  # relative to the (unit) diagonal of the Jacobi-scaled normal equations
     huber_delta: float | None = 1.345
     irls_iters: int = 3
 
@@ -169,6 +169,7 @@ class SweepConfig:
     seeds: int = 10
     models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl")
     batch_size: int | None = 10  # sweep points vmapped at once (memory bound)
+    val_trials: float = 0.0  # fraction of training trials held out for early stopping; 0: sample split
     output: str = "results/fewshot"
 
     def validate(self, path: str = "sweep") -> None:
@@ -176,6 +177,7 @@ class SweepConfig:
         for f in self.fractions:
             _check(0 < f < 1, f"{path}.fractions", f"each must be in (0, 1), got {f}")
         _check(self.seeds >= 1, f"{path}.seeds", f"must be >= 1, got {self.seeds}")
+        _check(0 <= self.val_trials < 1, f"{path}.val_trials", f"must be in [0, 1), got {self.val_trials}")
         _check_models(self.models, self.batch_size, path)
 
 
@@ -284,6 +286,29 @@ def to_dict(obj) -> dict:
             return {k: plain(x) for k, x in v.items()}
         return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
     return plain(dataclasses.asdict(obj))
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``key.path=value`` overrides (values parsed as YAML) to a nested dict, in place."""
+    import yaml
+
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected key.path=value")
+        node = data
+        *parents, leaf = key.split(".")
+        for i, part in enumerate(parents):
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {item!r}: {'.'.join(parents[:i + 1])} is not a mapping")
+        node[leaf] = yaml.safe_load(raw)
+    return data
+
+
+def load_config(cls, path: str | Path, overrides: list[str] = ()):
+    """Load YAML ``path``, apply ``overrides`` and validate into the dataclass ``cls``."""
+    return from_dict(cls, apply_overrides(load_yaml(path), list(overrides)))
 
 
 def load_yaml(path: str | Path) -> dict:

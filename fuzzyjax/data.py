@@ -151,6 +151,17 @@ def stratified_split(levels: np.ndarray, fraction: float, seed: int) -> np.ndarr
     return mask
 
 
+def validation_split(train_mask: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """Validation mask ``(trials,)``: ``round(fraction * n_train)`` of the training trials, drawn
+    from ``seed`` (none when that rounds to 0, e.g. with fewer than 3 training trials)."""
+    train = np.flatnonzero(train_mask)
+    k = min(round(fraction * train.size), train.size - 1)
+    mask = np.zeros(np.shape(train_mask), bool)
+    if k > 0:
+        mask[np.random.default_rng(seed).choice(train, size=k, replace=False)] = True
+    return mask
+
+
 def dynamics_dataset(trials: Trials):
     """The learner's view of ``trials``: premise, signal and target per sample, by trial.
 
@@ -163,3 +174,18 @@ def dynamics_dataset(trials: Trials):
 
     z, u = jax.vmap(lambda x, v: dynamics_inputs(x, v, trials.dt))(trials.x, trials.v)
     return np.asarray(z), np.asarray(u), np.asarray(trials.force[:, :-1])
+
+
+def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -> Trials:
+    """Trials from ``path``; if it does not exist, simulate them from the pressing config
+    ``simulate_config`` with ``seed`` and save them there first."""
+    path = Path(path)
+    if path.exists():
+        return Trials.load(path)
+    from .sim import load_pressing_config, simulate
+
+    config = load_pressing_config(simulate_config)
+    trials = simulate(config, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    trials.save(path)
+    return trials

@@ -1,0 +1,27 @@
+# Few-shot sweep (paper Fig. 2a): python experiments/fewshot.py configs/fewshot.yaml
+data:
+  path: data/pressing.npz          # simulated from `simulate` with `seed` if missing
+  simulate: configs/pressing.yaml
+  seed: 0
+sweep:
+  fractions: [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9]
+  seeds: 10
+  models: [lkv, ts, pfmb, it2pfmbl]
+  batch_size: 10                   # sweep points vmapped at once
+  val_trials: 0.0                  # 0: early stopping on a random 20 % of the training samples
+  output: results/fewshot
+fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.baselines)
+  clustering:
+    n_rules: 6                     # fixed: the vmapped sweep needs one rule count
+    fcm_m: 1.5                     # m = 2 makes FCM memberships uniform in the 9-D premise (all rules equal)
+  model:
+    degree: 1
+    membership: gauss_std
+    type_reduction: b_weighted
+  lstsq:
+    mode: local
+  finetune:
+    epochs: 40
+    batch_size: 1024
+    steps_per_epoch: 10
+    patience: 10
