@@ -32,11 +32,59 @@ def _add_simulate(subparsers) -> None:
     p.set_defaults(run=_simulate)
 
 
+def _config_args(p) -> None:
+    p.add_argument("config", type=Path, help="YAML config")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config entry, e.g. --set sweep.seeds=3 (repeatable)")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from fuzzyjax.config import FewshotConfig, load_config
+    from fuzzyjax.protocols import run_fewshot
+    from fuzzyjax.report import aggregate
+
+    cfg = load_config(FewshotConfig, args.config, args.set).validate()
+    rows = run_fewshot(cfg)
+    print(f"test RMSE per trial [N], mean ± std over {cfg.sweep.seeds} seeds; results in {cfg.sweep.output}")
+    for name, (fr, mean, std) in aggregate(rows, "rmse").items():
+        print(f"  {name:12s} " + "  ".join(f"{f:g}: {m:.3f}±{s:.3f}" for f, m, s in zip(fr, mean, std)))
+    return 0
+
+
+def _add_sweep(subparsers) -> None:
+    p = subparsers.add_parser("sweep", help="few-shot sweep: error vs training fraction (paper Fig. 2a)",
+                              description="Fit every model at every training fraction x seed (one vectorised "
+                                          "computation per model) and write points.csv, fewshot.png, timing.json.")
+    _config_args(p)
+    p.set_defaults(run=_sweep)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from fuzzyjax.config import CompareConfig, load_config
+    from fuzzyjax.protocols import run_compare
+
+    cfg = load_config(CompareConfig, args.config, args.set).validate()
+    run_compare(cfg)
+    print((Path(cfg.output) / "summary.md").read_text())
+    return 0
+
+
+def _add_compare(subparsers) -> None:
+    p = subparsers.add_parser("compare", help="model comparison at one fraction: SRMSE/SMAE (paper Fig. 2b)",
+                              description="Compare the models at one training fraction over seeds, with clean and "
+                                          "corrupted training forces; write summary.{md,csv,json} and compare.png.")
+    _config_args(p)
+    p.set_defaults(run=_compare)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fuzzyjax", description="IT2 polynomial fuzzy models in JAX.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_simulate(subparsers)
+    _add_sweep(subparsers)
+    _add_compare(subparsers)
     return parser
 
 

@@ -79,7 +79,7 @@ class ModelConfig:
 @dataclasses.dataclass(frozen=True)
 class LstsqConfig:
     mode: str = "local"
-    ridge: float = 1e-3  # relative to the (unit) diagonal of the Jacobi-scaled normal equations
+    ridge: float = 1e-3  # penalty ridge * sum(w) * |theta|^2 on standardised coefficients
     huber_delta: float | None = 1.345
     irls_iters: int = 3
 

@@ -189,3 +189,15 @@ def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -
     path.parent.mkdir(parents=True, exist_ok=True)
     trials.save(path)
     return trials
+
+
+def corrupt_forces(y: np.ndarray, seed: int, noise_std: float, outlier_fraction: float,
+                   outlier_scale: float) -> np.ndarray:
+    """A copy of ``y: (..., m)`` with extra white noise (``noise_std``) and a fraction of samples
+    replaced by gross outliers: every axis of an outlier sample gets an offset uniform in
+    ``±outlier_scale``. For the robustness study (training targets only)."""
+    rng = np.random.default_rng(seed)
+    out = y + noise_std * rng.standard_normal(y.shape)
+    hit = rng.uniform(size=y.shape[:-1]) < outlier_fraction
+    out[hit] += rng.uniform(-outlier_scale, outlier_scale, (hit.sum(), y.shape[-1]))
+    return out.astype(y.dtype)

@@ -1,8 +1,8 @@
 """Robust, ridge-regularised weighted least squares for the rule consequents.
 
-The systems are solved through the normal equations after Jacobi (column) scaling, with a
-relative ridge ``lambda * I`` on the scaled matrix and eigenvalues floored at ``lambda``, so rank
-deficiency, rounding or too few samples give a regularised answer, never NaN. Robustness: Huber loss by
+The systems are solved through the normal equations after Jacobi (column) scaling, with a ridge
+penalty and floored eigenvalues, so rank deficiency, rounding or too few samples give a
+regularised answer, never NaN. Robustness: Huber loss by
 iteratively reweighted least squares (IRLS), the residual scale re-estimated each iteration by
 the weighted median absolute residual (MAD).
 """
@@ -17,25 +17,30 @@ _MAD_TO_SIGMA = 1.4826  # MAD of a standard normal is 1/1.4826
 
 
 def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: int = 2) -> jax.Array:
-    """Minimise ``sum_i w_i (y_i - X_i theta)^2 + ridge * sum_k A_kk theta_k^2``.
+    """Minimise ``sum_i w_i (y_i - X_i theta)^2 + ridge * sum_i w_i * |theta|^2``.
 
-    ``X: (N, K)``, ``y: (N,)``, ``w: (N,)`` nonnegative; ``A = X^T W X``. Returns ``theta: (K,)``.
-    The scaled system is solved by a symmetric eigendecomposition with eigenvalues floored at
-    ``ridge``: rounding can make a nearly singular float32 ``A`` indefinite, where a Cholesky
-    factorisation would return NaN. Forming ``A`` squares the condition number (polynomials
-    over a small cluster are nearly collinear), so ``refine`` steps of iterative refinement
-    recompute the gradient of the least-squares objective from ``X`` itself.
+    ``X: (N, K)`` (standardised regressors), ``y: (N,)``, ``w: (N,)`` nonnegative. Returns
+    ``theta: (K,)``. The penalty is absolute, not relative to each column's norm: a regressor
+    that barely varies in the training data (a cross term of two axes that moved together in a
+    few trials) gets a small coefficient instead of a huge one that explodes off the training
+    distribution. The system is Jacobi-scaled and solved by a symmetric eigendecomposition with
+    eigenvalues floored (rounding can make a nearly singular float32 matrix indefinite, where
+    Cholesky returns NaN); ``refine`` steps of iterative refinement recompute the gradient from
+    ``X`` itself, since forming ``X^T W X`` squares the condition number.
     """
     Xw = X * w[:, None]
     A = X.T @ Xw
-    d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0)) + jnp.finfo(X.dtype).tiny ** 0.25
+    lam = ridge * jnp.sum(w)
+    d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0) + lam) + jnp.finfo(X.dtype).tiny ** 0.25
     Xs, Xws = X / d, Xw / d
-    evals, evecs = jnp.linalg.eigh(A / (d[:, None] * d[None, :]))
-    inv = 1.0 / jnp.maximum(evals + ridge, ridge)
+    pen = lam / jnp.square(d)  # the penalty in scaled coordinates, (K,)
+    evals, evecs = jnp.linalg.eigh(A / (d[:, None] * d[None, :]) + jnp.diag(pen))
+    floor = jnp.finfo(X.dtype).eps * X.shape[1] * jnp.max(evals) + jnp.finfo(X.dtype).tiny
+    inv = 1.0 / jnp.maximum(evals, floor)
     solve = lambda b: evecs @ (inv * (evecs.T @ b))  # noqa: E731
     theta_s = solve(Xws.T @ y)
     for _ in range(refine):
-        grad = Xws.T @ (y - Xs @ theta_s) - ridge * theta_s
+        grad = Xws.T @ (y - Xs @ theta_s) - pen * theta_s
         theta_s = theta_s + solve(grad)
     return theta_s / d
 

@@ -29,7 +29,7 @@ def test_ridge_matches_closed_form(x64):
     X, y = rng.normal(size=(50, 4)), rng.normal(size=50)
     lam = 0.3
     A = X.T @ X
-    want = np.linalg.solve(A + lam * np.diag(np.diag(A)), X.T @ y)
+    want = np.linalg.solve(A + lam * 50 * np.eye(4), X.T @ y)  # penalty ridge * sum(w) * |theta|^2
     np.testing.assert_allclose(lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.ones(50), lam), want, rtol=1e-9)
 
 

@@ -1,0 +1,17 @@
+"""Model comparison at one training fraction (the paper's Fig. 2b): SRMSE / SMAE per depth.
+
+    python experiments/compare.py configs/compare.yaml [--set seeds=3 ...]
+
+The protocol is :func:`fuzzyjax.protocols.run_compare`: for every model, mean +- std over seeds
+of SRMSE and SMAE on the test trials, overall and per depth, with the measured training forces
+and with corrupted ones (extra noise and outliers; testing always against the measured forces).
+Writes ``summary.md``, ``summary.csv``, ``summary.json``, ``compare.png`` and the resolved
+config to ``output``. Same as ``fuzzyjax compare CONFIG``.
+"""
+
+import sys
+
+from fuzzyjax.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["compare", *sys.argv[1:]]))

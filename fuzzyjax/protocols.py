@@ -1,0 +1,83 @@
+"""The force-estimation protocols: the few-shot sweep (paper Fig. 2a) and the model comparison
+at one training fraction (Fig. 2b). Each model's sweep over fractions x seeds is one vectorised
+computation (:func:`fuzzyjax.sweep.evaluate`); outputs are written by :mod:`fuzzyjax.report`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import yaml
+
+from . import report
+from .report import COLUMNS
+from .baselines import model_spec
+from .config import CompareConfig, FewshotConfig, to_dict
+from .data import corrupt_forces, dynamics_dataset, load_or_simulate, stratified_split, validation_split
+from .sweep import evaluate
+
+CONDITIONS = ("clean", "robust")
+
+
+def _prepare(out: str, cfg):
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    trials = load_or_simulate(cfg.data.path, cfg.data.simulate, cfg.data.seed)
+    return out_dir, trials, *dynamics_dataset(trials)
+
+
+def sweep_points(levels, fractions, seeds: int, val_trials: float):
+    """Training / validation masks ``(P, trials)`` and the (fraction, seed) of each point."""
+    grid = [(f, s) for f in fractions for s in range(seeds)]
+    train = np.stack([stratified_split(levels, f, s) for f, s in grid])
+    val = np.stack([validation_split(m, val_trials, 10_000 + i) for i, m in enumerate(train)])
+    return train, val, grid
+
+
+def run_fewshot(cfg: FewshotConfig) -> list[dict]:
+    """Run the few-shot sweep of ``cfg``; writes points.csv, fewshot.png, timing.json. Returns the rows."""
+    out_dir, trials, z, u, y = _prepare(cfg.sweep.output, cfg)
+    train, val, grid = sweep_points(trials.depth_level, cfg.sweep.fractions, cfg.sweep.seeds, cfg.sweep.val_trials)
+    keys = jax.random.split(jax.random.key(cfg.data.seed), len(grid))
+    rows, timing = [], {}
+    for name in cfg.sweep.models:
+        t0 = time.perf_counter()
+        res = evaluate(model_spec(name, cfg.fit), z, u, y, y, train, keys, trials.depth_level,
+                       val_masks=val if cfg.sweep.val_trials > 0 else None, batch_size=cfg.sweep.batch_size)
+        timing[name] = time.perf_counter() - t0
+        print(f"fewshot: {name}: {len(grid)} fits in {timing[name]:.1f} s", file=sys.stderr, flush=True)
+        for i, (f, s) in enumerate(grid):
+            rows.append({"model": name, "fraction": f, "seed": s, "n_train": int(train[i].sum()),
+                         **{k: float(res[k][i]) for k in COLUMNS[4:]}})
+    timing["total"] = sum(timing.values())
+    timing["backend"] = jax.default_backend()
+    report.write_fewshot(out_dir, rows, timing)
+    return rows
+
+
+def run_compare(cfg: CompareConfig) -> dict:
+    """Run the comparison of ``cfg``; writes summary.{md,csv,json}, compare.png. Returns
+    ``{model: {condition: metrics}}`` (see :func:`fuzzyjax.sweep.evaluate`)."""
+    out_dir, trials, z, u, y = _prepare(cfg.output, cfg)
+    r = cfg.robustness
+    y_bad = corrupt_forces(y, cfg.data.seed + 1, r.noise_std, r.outlier_fraction, r.outlier_scale)
+    train = np.stack([stratified_split(trials.depth_level, cfg.fraction, s) for s in range(cfg.seeds)])
+    keys = jax.random.split(jax.random.key(cfg.data.seed), cfg.seeds)
+    results, timing = {}, {}
+    for name in cfg.models:
+        spec = model_spec(name, cfg.fit)
+        t0 = time.perf_counter()
+        results[name] = {cond: evaluate(spec, z, u, y_train, y, train, keys, trials.depth_level,
+                                        batch_size=cfg.batch_size)
+                         for cond, y_train in zip(CONDITIONS, (y, y_bad))}
+        timing[name] = time.perf_counter() - t0
+        print(f"compare: {name}: {2 * cfg.seeds} fits in {timing[name]:.1f} s", file=sys.stderr, flush=True)
+    report.write_compare(out_dir, results, timing)
+    return results
+
+
