@@ -78,18 +78,108 @@ def _add_compare(subparsers) -> None:
     p.set_defaults(run=_compare)
 
 
+def _train(args: argparse.Namespace) -> int:
+    from fuzzyjax.config import load_config
+    from fuzzyjax.run_config import TrainConfig
+    from fuzzyjax import runner
+
+    cfg = load_config(TrainConfig, args.config, args.set).validate()
+    try:
+        result = runner.train(cfg, resume=args.resume)
+    except KeyboardInterrupt:
+        print(f"fuzzyjax train: interrupted; the latest checkpoint in {cfg.output}/checkpoints is kept, "
+              f"continue with: fuzzyjax train {args.config} --resume", file=sys.stderr)
+        return 130
+    print(f"test metrics of {result.run_dir} ({result.steps} fine-tuning epochs):")
+    print(result.table)
+    if args.record:
+        print(f"wrote {runner.record(result.run_dir)}", file=sys.stderr)
+    return 0
+
+
+def _add_train(subparsers) -> None:
+    p = subparsers.add_parser(
+        "train", help="train a model from a config, with checkpoints; print test metrics",
+        description="Fit the IT2 polynomial fuzzy model of CONFIG on the training trials (rule structure, "
+                    "robust LS, fine-tuning in pieces of checkpoint.every epochs, each checkpointed), "
+                    "then write the model, config.yaml and metrics.json into the config's output folder "
+                    "and print the test metrics. Ctrl-C keeps the latest checkpoint; --resume continues "
+                    "it and ends with the same parameters as an uninterrupted run.")
+    _config_args(p)
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in the output folder")
+    p.add_argument("--record", action="store_true", help="also write OUTPUT/recording.rrd (see `fuzzyjax record`)")
+    p.set_defaults(run=_train)
+
+
+def _run_dir_args(p) -> None:
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="output folder of `fuzzyjax train`")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from fuzzyjax import runner
+
+    result = runner.evaluate(args.run_dir)
+    print(f"test metrics of {result.run_dir}:")
+    print(result.table)
+    return 0
+
+
+def _add_evaluate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "evaluate", help="recompute the test metrics of a trained run",
+        description="Load the model and config.yaml of RUN_DIR and print the test metrics (SRMSE, SMAE, "
+                    "mean RMSE, NRMSE; overall and per depth level) without retraining.")
+    _run_dir_args(p)
+    p.set_defaults(run=_evaluate)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from fuzzyjax import runner
+
+    print(f"wrote {runner.record(args.run_dir, args.out, spawn=args.spawn)}", file=sys.stderr)
+    return 0
+
+
+def _add_record(subparsers) -> None:
+    p = subparsers.add_parser(
+        "record", help="write a Rerun recording (.rrd) of a trained run",
+        description="Write a Rerun .rrd of RUN_DIR: per recorded test trial (record.trials of the config) the "
+                    "measured and predicted force, the IT2 interval band, the error, the finger position, "
+                    "the press depth and the rule firing over time, and the training loss curve.")
+    _run_dir_args(p)
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.rrd", help="output file (default RUN_DIR/recording.rrd)")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the file when one is installed")
+    p.set_defaults(run=_record)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fuzzyjax", description="IT2 polynomial fuzzy models in JAX.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_simulate(subparsers)
+    _add_train(subparsers)
+    _add_evaluate(subparsers)
+    _add_record(subparsers)
     _add_sweep(subparsers)
     _add_compare(subparsers)
     return parser
 
 
+def _hide_closed_event_loop(unraisable) -> None:
+    # after a failed read of a damaged checkpoint, orbax closes its event loop while tensorstore
+    # callbacks still post to it; the read has already failed cleanly, so that report is noise
+    err = unraisable.exc_value
+    if isinstance(err, RuntimeError) and str(err) == "Event loop is closed":
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if not args.debug:
+        # left installed: the callbacks can arrive after main() has returned
+        sys.unraisablehook = _hide_closed_event_loop
     try:
         return args.run(args)
     except (ValueError, OSError) as e:

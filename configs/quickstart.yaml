@@ -1,0 +1,34 @@
+# Quickstart training run (about 2 minutes on a 2-core CPU):
+#   fuzzyjax train configs/quickstart.yaml --record
+# Writes runs/quickstart/{config.yaml,checkpoints/,model/,metrics.json,recording.rrd}.
+# Keys not given take the defaults of fuzzyjax.run_config.TrainConfig.
+data:
+  path: data/pressing_small.npz      # simulated from `simulate` with `seed` if missing
+  simulate: configs/pressing_small.yaml  # 3 depth levels x 4 trials
+  seed: 0
+split:
+  fraction: 0.5                      # 6 training trials (2 per depth level), 6 test trials
+  seed: 0
+fit:
+  clustering:
+    n_rules: 6                       # null: subtractive clustering picks the count (here its cap, 12)
+    fcm_m: 1.5                       # m = 2 makes FCM memberships uniform in the 9-D premise
+  model:
+    degree: 1
+    membership: gauss_std
+    type_reduction: b_weighted
+  lstsq:
+    mode: local
+  finetune:
+    epochs: 40
+    batch_size: 1024
+    steps_per_epoch: 5
+    patience: 10
+seed: 0                              # rule centres, validation samples, minibatches
+checkpoint:
+  every: 10                          # epochs between checkpoints
+  keep: 3
+output: runs/quickstart
+record:
+  trials: 6                          # test trials in the .rrd, in turn from each depth level
+  spawn: false

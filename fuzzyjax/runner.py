@@ -1,0 +1,259 @@
+"""Training runs from a :class:`~fuzzyjax.run_config.TrainConfig`: what ``fuzzyjax train``,
+``evaluate`` and ``record`` call.
+
+A run folder (``cfg.output``) holds::
+
+    config.yaml         the fully resolved config
+    checkpoints/<step>/ TrainState + config (fuzzyjax.checkpoint), every ``checkpoint.every`` epochs
+    model/              the best parameters (fuzzyjax.checkpoint.save_model)
+    metrics.json        test metrics, overall and per depth level
+    recording.rrd       written by :func:`record`
+
+Resuming: the rule centres, LS initialisation and validation samples are recomputed from the
+data and ``cfg.seed`` (deterministic), the fine-tuning state comes from the latest checkpoint,
+and fine-tuning goes on in the same pieces of ``checkpoint.every`` epochs. Because
+:func:`fuzzyjax.train.run_epochs` continues a state exactly, the final parameters equal an
+uninterrupted run's bit for bit. An interruption (Ctrl-C) between or inside pieces leaves the
+last saved checkpoint complete (orbax writes a step beside and renames it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import yaml
+
+from . import checkpoint
+from .config import load_config, to_dict
+from .data import Trials, dynamics_dataset, load_or_simulate, stratified_split
+from .fit import check_data, fit_rules, initial_centres
+from .metrics import summary
+from .model import Params, predict
+from .recording import trial_record, write_recording
+from .report import LEVELS
+from .run_config import TrainConfig
+from .train import Batch, TrainState, init_state, is_done, run_epochs
+
+METRICS = ("srmse", "smae", "rmse", "nrmse")
+
+
+class RunResult(NamedTuple):
+    """``metrics``: ``{scope: {n_test, srmse, smae, rmse, nrmse}}`` with scope ``all`` or a depth
+    level; ``table``: the same as aligned text; ``params``: the best parameters; ``steps``:
+    fine-tuning epochs run."""
+
+    run_dir: Path
+    metrics: dict
+    table: str
+    params: Params
+    steps: int
+
+
+class Split(NamedTuple):
+    """The run's data: ``z (trials, T-1, 9)``, ``u (trials, T-1, 10)``, ``y (trials, T-1, 3)``
+    (see :func:`fuzzyjax.data.dynamics_dataset`) and the training mask ``train (trials,)``."""
+
+    trials: Trials
+    z: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    train: np.ndarray
+
+
+def _log(progress: bool, msg: str) -> None:
+    if progress:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def load_split(cfg: TrainConfig) -> Split:
+    """Load (or simulate) the trials of ``cfg.data`` and split them by ``cfg.split``."""
+    d = cfg.data
+    if not Path(d.path).exists() and not Path(d.simulate).is_file():
+        raise ValueError(f"data.path: {d.path} not found, and data.simulate: {d.simulate} not found to simulate it")
+    trials = load_or_simulate(d.path, d.simulate, d.seed)
+    z, u, y = dynamics_dataset(trials)
+    train = stratified_split(trials.depth_level, cfg.split.fraction, cfg.split.seed)
+    return Split(trials, z, u, y, train)
+
+
+def _training_batch(cfg: TrainConfig, split: Split, key) -> Batch:
+    """The training trials' samples, flattened, with the validation hold-out of
+    :func:`fuzzyjax.fit.fit_rules` (a random ``finetune.val_fraction`` of the samples)."""
+    flat = lambda a: a[split.train].reshape(-1, a.shape[-1])  # noqa: E731
+    z, y, u, w, _ = check_data(flat(split.z), flat(split.y), flat(split.u))
+    fc = cfg.fit.finetune
+    if fc.epochs > 0 and fc.val_fraction > 0:
+        held = jax.random.uniform(key, w.shape) < fc.val_fraction
+        return Batch(z, u, y, jnp.where(held, 0.0, w), jnp.where(held, w, 0.0))
+    return Batch(z, u, y, w, jnp.zeros_like(w))
+
+
+def initial_state(cfg: TrainConfig, split: Split, progress: bool = False) -> tuple[TrainState, Batch]:
+    """Rule structure and LS initialisation from ``cfg.seed`` (deterministic), as a fresh
+    fine-tuning state, and the training batch."""
+    k_struct, k_val, k_fit, k_train = jax.random.split(jax.random.key(cfg.seed), 4)
+    batch = _training_batch(cfg, split, k_val)
+    tic = time.perf_counter()
+    centres0 = initial_centres(batch.z, batch.train_w + batch.val_w, cfg.fit, k_struct)
+    ls_only = dataclasses.replace(cfg.fit, finetune=dataclasses.replace(cfg.fit.finetune, epochs=0))
+    params, _ = fit_rules(batch.z, batch.y, batch.u, batch.train_w, batch.val_w, centres0, k_fit, ls_only)
+    _log(progress, f"train: {params.n_rules} rules, LS initialisation on {batch.z.shape[0]} samples "
+                   f"of {int(split.train.sum())} trials in {time.perf_counter() - tic:.1f} s")
+    return init_state(params, batch, k_train, cfg.fit.finetune), batch
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def _run_piece(state: TrainState, batch: Batch, n_epochs, cfg) -> TrainState:
+    # n_epochs traced: every piece, the last shorter one included, uses one compilation
+    return run_epochs(state, batch, n_epochs, cfg)
+
+
+def _progress_bar(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc="fine-tuning", unit="epoch",
+                disable=not (enabled and sys.stderr.isatty()))
+
+
+def _finetune(cfg: TrainConfig, state: TrainState, batch: Batch, ckpt_dir: Path, config: dict,
+              progress: bool, after_save: Callable[[int], None] | None) -> TrainState:
+    """Fine-tune in pieces of ``checkpoint.every`` epochs, saving after each and at the end."""
+    fc, ck = cfg.fit.finetune, cfg.checkpoint
+    with _progress_bar(fc.epochs, int(state.step), progress) as bar:
+        while not bool(is_done(state, fc)):
+            before = int(state.step)
+            state = _run_piece(state, batch, ck.every, fc)
+            checkpoint.save_train_state(ckpt_dir, state, config, keep=ck.keep)
+            bar.update(int(state.step) - before)
+            if after_save is not None:
+                after_save(int(state.step))
+    if checkpoint.latest_step(ckpt_dir) != int(state.step):  # e.g. no fine-tuning (epochs: 0)
+        checkpoint.save_train_state(ckpt_dir, state, config, keep=ck.keep)
+    return state
+
+
+def _check_output(ckpt_dir: Path, resume: bool) -> None:
+    """Refuse before any work: resuming without a checkpoint, or overwriting an earlier run."""
+    latest = checkpoint.latest_step(ckpt_dir)
+    if resume and latest is None:
+        raise ValueError(f"{ckpt_dir}: no complete checkpoint to resume from")
+    if not resume and latest is not None:
+        raise ValueError(f"{ckpt_dir}: holds checkpoints of an earlier run (latest step {latest}); "
+                         "pass --resume to continue it, or choose another output")
+
+
+def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True,
+          after_save: Callable[[int], None] | None = None) -> RunResult:
+    """Run (or with ``resume``, continue) the training run of ``cfg`` in ``cfg.output``.
+
+    ``after_save(step)`` is called after each checkpoint of a fine-tuning piece; raising from
+    it (e.g. ``KeyboardInterrupt``) stops the run the way Ctrl-C does, with that checkpoint the
+    latest. Returns the test metrics of the best parameters.
+    """
+    cfg = cfg.validate()
+    run_dir = Path(cfg.output).absolute()  # orbax (tensorstore) wants absolute paths
+    ckpt_dir = run_dir / "checkpoints"
+    config = to_dict(cfg)
+    _check_output(ckpt_dir, resume)
+    split = load_split(cfg)
+    state, batch = initial_state(cfg, split, progress)
+    if resume:
+        # the saved config must equal this one, else the resumed run would not reproduce
+        state = checkpoint.restore_train_state(ckpt_dir, state, config=config)
+        _log(progress, f"train: resuming {ckpt_dir} at epoch {int(state.step)}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    state = _finetune(cfg, state, batch, ckpt_dir, config, progress, after_save)
+    checkpoint.save_model(run_dir / "model", state.best_params, config)
+    metrics = test_metrics(state.best_params, split)
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return RunResult(run_dir, metrics, format_table(metrics), state.best_params, int(state.step))
+
+
+def test_metrics(params: Params, split: Split) -> dict:
+    """``{scope: {n_test, srmse, smae, rmse, nrmse}}`` over the test trials, ``scope`` = ``all``
+    and each depth level (:func:`fuzzyjax.metrics.summary`; forces in N)."""
+    n, t = split.z.shape[:2]
+    y_hat = predict(params, split.z.reshape(n * t, -1), split.u.reshape(n * t, -1)).reshape(split.y.shape)
+    y = jnp.asarray(split.y, y_hat.dtype)
+    test = ~split.train
+    scopes = [("all", test)] + [(lv, test & (split.trials.depth_level == k)) for k, lv in enumerate(LEVELS)]
+    out = {}
+    for scope, mask in scopes:
+        s = summary(y_hat, y, jnp.asarray(mask))
+        out[scope] = {"n_test": int(mask.sum()), **{k: float(s[k]) for k in METRICS}}
+    return out
+
+
+def format_table(metrics: dict) -> str:
+    """Aligned plain-text table of :func:`test_metrics` (``-`` where a level has no test trial)."""
+    head = ("depth", "test trials", "SRMSE [N]", "SMAE [N]", "RMSE [N]", "NRMSE")
+    rows = [[scope, str(m["n_test"])] + [f"{m[k]:.4f}" if m["n_test"] else "-" for k in METRICS]
+            for scope, m in metrics.items()]
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    return "\n".join([line(head), line(["-" * w for w in widths]), *map(line, rows)])
+
+
+def _load_run(run_dir: Path) -> tuple[TrainConfig, Params]:
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: run folder not found")
+    cfg = load_config(TrainConfig, run_dir / "config.yaml")
+    params, _ = checkpoint.load_model(run_dir / "model")
+    return cfg, params
+
+
+def evaluate(run_dir) -> RunResult:
+    """Reload the model and config of ``run_dir`` and recompute its test metrics (no training)."""
+    run_dir = Path(run_dir).absolute()
+    cfg, params = _load_run(run_dir)
+    metrics = test_metrics(params, load_split(cfg))
+    steps = checkpoint.latest_step(run_dir / "checkpoints") or 0
+    return RunResult(run_dir, metrics, format_table(metrics), params, steps)
+
+
+def recorded_trials(levels: np.ndarray, test: np.ndarray, n: int) -> list[int]:
+    """Up to ``n`` test trial indices, taken in turn from each depth level (lowest index first)."""
+    queues = [list(np.flatnonzero(test & (levels == k))) for k in range(len(LEVELS))]
+    picked = []
+    while len(picked) < n and any(queues):
+        picked += [q.pop(0) for q in queues if q][: n - len(picked)]
+    return [int(i) for i in picked]
+
+
+def _loss_history(run_dir: Path, cfg: TrainConfig, params: Params) -> np.ndarray:
+    """``(epochs, 2)`` train / val loss from the latest checkpoint."""
+    # the template gives only structure, shapes and dtypes: any data and key will do
+    dummy = Batch(*(jnp.zeros((1, k), params.centres.dtype) for k in (params.centres.shape[1], 1, 1)),
+                  jnp.ones(1), jnp.zeros(1))
+    like = init_state(params, dummy, jax.random.key(0), cfg.fit.finetune)
+    return np.asarray(checkpoint.restore_train_state(run_dir / "checkpoints", like).history)
+
+
+def record(run_dir, out_path=None, *, spawn: bool = False) -> Path:
+    """Write a Rerun recording of ``record.trials`` test trials and the loss curve of the run in
+    ``run_dir`` (default file: ``run_dir/recording.rrd``). Returns the path."""
+    run_dir = Path(run_dir).absolute()
+    cfg, params = _load_run(run_dir)
+    split = load_split(cfg)
+    x, dt = split.trials.x, split.trials.dt
+    records = []
+    for i in recorded_trials(split.trials.depth_level, ~split.train, cfg.record.trials):
+        n = split.z.shape[1]
+        # the sim's x[..., 2] is the tip height above the surface: depth = -height, 0 out of contact
+        records.append(trial_record(
+            params, split.z[i], split.u[i], split.y[i], name=f"trial_{i:03d}",
+            depth=LEVELS[split.trials.depth_level[i]], t=np.arange(n) * dt, position=x[i, :n],
+            press_depth=np.clip(-x[i, :n, 2], 0.0, None)))
+    history = _loss_history(run_dir, cfg, params)
+    return write_recording(out_path or run_dir / "recording.rrd", records, loss_history=history,
+                           spawn=spawn or cfg.record.spawn)

@@ -1,0 +1,154 @@
+"""``fuzzyjax train / evaluate / record`` end to end, and one-line errors with exit code 2."""
+
+import contextlib
+import io
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fuzzyjax import cli
+
+from test_runner import tiny_trials
+
+# after a failed read of a damaged checkpoint, tensorstore callbacks report "Event loop is closed"
+# as unraisable exceptions (see tests/test_checkpoint.py); the CLI hides exactly those
+pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+
+SIMULATE = str(Path(__file__).parents[1] / "configs/pressing_small.yaml")
+
+
+def write_config(tmp_path: Path, data_path: Path) -> Path:
+    config = {
+        "data": {"path": str(data_path), "simulate": SIMULATE},
+        "split": {"fraction": 0.5},
+        "fit": {"clustering": {"n_rules": 3, "fcm_m": 1.5},
+                "finetune": {"epochs": 4, "batch_size": 64, "steps_per_epoch": 2, "patience": 100}},
+        "checkpoint": {"every": 2},
+        "output": str(tmp_path / "run"),
+        "record": {"trials": 2},
+    }
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+@pytest.fixture(scope="module")
+def data_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "tiny.npz"
+    tiny_trials().save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def trained(data_path, tmp_path_factory):
+    """A finished run: (config path, run folder, stdout of `train --record`)."""
+    tmp = tmp_path_factory.mktemp("cli")
+    config = write_config(tmp, data_path)
+    out = io.StringIO()  # a module fixture cannot use capsys
+    with contextlib.redirect_stdout(out):
+        assert cli.main(["train", str(config), "--record"]) == 0
+    return config, tmp / "run", out.getvalue()
+
+
+def one_line_error(capsys, command: str) -> str:
+    """The error line (the last one on stderr; progress lines may precede it), without traceback."""
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith(f"fuzzyjax {command}: error: ") and "Traceback" not in err, err
+    return lines[-1]
+
+
+def test_train_prints_the_table_and_writes_checkpoint_model_and_recording(trained):
+    _, run, out = trained
+    assert "SRMSE [N]" in out and "NRMSE" in out
+    assert [line.split()[0] for line in out.splitlines()[-4:]] == ["all", "shallow", "medium", "deep"]
+    for name in ("config.yaml", "metrics.json", "recording.rrd", "model", "checkpoints/4"):
+        assert (run / name).exists(), name
+
+
+def test_evaluate_and_record_use_the_trained_model(trained, capsys, tmp_path):
+    _, run, out = trained
+    assert cli.main(["evaluate", str(run)]) == 0
+    table = capsys.readouterr().out
+    assert table.splitlines()[1:] == out.splitlines()[-6:]  # the same table as at the end of train
+    assert cli.main(["record", str(run), "--out", str(tmp_path / "again.rrd")]) == 0
+    assert (tmp_path / "again.rrd").stat().st_size > 0
+
+
+BAD_CONFIGS = {  # --set override -> start of the message after "error: "
+    "unknown key": (["fit.clustering.n_rule=3"], "fit.clustering: unknown key(s) ['n_rule']; allowed:"),
+    "wrong type": (["checkpoint.every=often"], "checkpoint.every: must be int, got 'often'"),
+    "out of range": (["split.fraction=1.5"], "split.fraction: must be in (0, 1), got 1.5"),
+    "missing data file": (["data.path=nowhere.npz", "data.simulate=nowhere.yaml"],
+                          "data.path: nowhere.npz not found, and data.simulate: nowhere.yaml not found"),
+}
+
+
+@pytest.mark.parametrize("kind", BAD_CONFIGS)
+def test_bad_config_is_one_line_and_exit_code_2(kind, data_path, tmp_path, capsys):
+    sets, message = BAD_CONFIGS[kind]
+    config = write_config(tmp_path, data_path)
+    argv = ["train", str(config)] + [a for s in sets for a in ("--set", s)]
+    assert cli.main(argv) == 2
+    assert one_line_error(capsys, "train").removeprefix("fuzzyjax train: error: ").startswith(message)
+    assert not (tmp_path / "run").exists()  # refused before any work
+
+
+def test_missing_config_file(tmp_path, capsys):
+    assert cli.main(["train", str(tmp_path / "none.yaml")]) == 2
+    assert one_line_error(capsys, "train").endswith("none.yaml: config file not found")
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    with pytest.raises(ValueError, match="config file not found"):
+        cli.main(["--debug", "train", str(tmp_path / "none.yaml")])
+
+
+def fresh_run(data_path, tmp_path, capsys) -> tuple[Path, Path]:
+    """A run of its own to damage (resuming needs the config it was trained with, output included)."""
+    config = write_config(tmp_path, data_path)
+    assert cli.main(["train", str(config)]) == 0
+    capsys.readouterr()
+    return config, tmp_path / "run"
+
+
+def test_truncated_checkpoint_is_reported(data_path, tmp_path, capsys):
+    config, run = fresh_run(data_path, tmp_path, capsys)
+    manifest = run / "checkpoints" / "4" / "state" / "manifest.ocdbt"
+    manifest.write_bytes(manifest.read_bytes()[: manifest.stat().st_size // 2])
+    assert cli.main(["train", str(config), "--resume"]) == 2
+    line = one_line_error(capsys, "train")
+    assert f"{run / 'checkpoints' / '4'}: incomplete or corrupt checkpoint" in line
+
+
+def test_deleted_checkpoints_and_model_are_reported(data_path, tmp_path, capsys):
+    config, run = fresh_run(data_path, tmp_path, capsys)
+    shutil.rmtree(run / "checkpoints")
+    assert cli.main(["train", str(config), "--resume"]) == 2
+    assert one_line_error(capsys, "train").endswith("checkpoints: no complete checkpoint to resume from")
+    shutil.rmtree(run / "model")
+    assert cli.main(["evaluate", str(run)]) == 2
+    assert one_line_error(capsys, "evaluate").endswith("model: model folder not found")
+    assert cli.main(["record", str(tmp_path / "elsewhere")]) == 2
+    assert one_line_error(capsys, "record").endswith("elsewhere: run folder not found")
+
+
+def test_interrupt_keeps_the_checkpoint_and_says_how_to_resume(trained, tmp_path, capsys, monkeypatch):
+    from fuzzyjax import runner
+
+    def interrupted(cfg, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "train", interrupted)
+    assert cli.main(["train", str(trained[0])]) == 130
+    assert "--resume" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate", "record"])
+def test_help_explains_each_command(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main([command, "--help"])
+    assert exit_.value.code == 0
+    assert len(capsys.readouterr().out) > 300

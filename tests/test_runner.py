@@ -1,0 +1,148 @@
+"""Training runs (fuzzyjax.runner): resume after an interrupt, evaluate, record, refusals."""
+
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+
+from fuzzyjax import runner
+from fuzzyjax.checkpoint import CheckpointError, latest_step, load_model
+from fuzzyjax.config import from_dict
+from fuzzyjax.data import Trials
+from fuzzyjax.recording import FORCE_SERIES
+from fuzzyjax.run_config import TrainConfig
+
+EPOCHS, EVERY = 6, 2
+
+
+def tiny_trials(n_per_level: int = 2, n_samples: int = 60, seed: int = 0) -> Trials:
+    """Smooth synthetic presses: tip height h dips below the surface, F_z grows with depth and speed."""
+    rng = np.random.default_rng(seed)
+    n = 3 * n_per_level
+    t = np.arange(n_samples) * 0.01
+    level = np.repeat(np.arange(3), n_per_level).astype(np.int32)
+    depth = 0.0015 * (level + 1)[:, None] * np.sin(np.pi * t / t[-1])[None] ** 2
+    sway = np.broadcast_to(0.005 * np.sin(3 * t), depth.shape)
+    x = np.stack([0.01 * rng.uniform(0.5, 2, (n, 1)) * t, sway, 0.001 - depth], -1)
+    v = np.gradient(x, 0.01, axis=1)
+    pen = np.clip(-x[..., 2], 0, None)
+    force = np.stack([0.2 * x[..., 0] * 100, 0.1 * x[..., 1] * 100, 8.0 * (pen / 0.003) ** 1.6], -1)
+    force = force + 0.02 * rng.standard_normal(force.shape)
+    return Trials(x=x.astype(np.float32), v=v.astype(np.float32), force=force.astype(np.float32),
+                  depth_level=level, dt=0.01, contact_force=force.astype(np.float32), material={})
+
+
+def tiny_config(data_path, output, **changes) -> TrainConfig:
+    raw = {
+        "data": {"path": str(data_path), "simulate": str(Path(__file__).parents[1] / "configs/pressing_small.yaml")},
+        "split": {"fraction": 0.5, "seed": 0},
+        "fit": {"clustering": {"n_rules": 3, "fcm_m": 1.5},
+                # minibatches and a validation hold-out: the PRNG state must survive the resume
+                "finetune": {"epochs": EPOCHS, "batch_size": 64, "steps_per_epoch": 2, "patience": 100}},
+        "checkpoint": {"every": EVERY, "keep": 2},
+        "output": str(output),
+        "record": {"trials": 4},
+    }
+    for key, value in changes.items():
+        *parents, leaf = key.split("__")
+        node = raw
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    return from_dict(TrainConfig, raw)
+
+
+@pytest.fixture(scope="module")
+def data_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "tiny.npz"
+    tiny_trials().save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def finished(data_path, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "full"
+    return runner.train(tiny_config(data_path, out), progress=False)
+
+
+def assert_same_tree(a, b):
+    assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def interrupt(step):
+    raise KeyboardInterrupt  # what Ctrl-C does between two pieces
+
+
+def test_resume_after_interrupt_gives_identical_parameters(data_path, finished, tmp_path):
+    cfg = tiny_config(data_path, tmp_path / "run")
+    with pytest.raises(KeyboardInterrupt):
+        runner.train(cfg, progress=False, after_save=interrupt)
+    assert latest_step(tmp_path / "run" / "checkpoints") == EVERY
+    assert not (tmp_path / "run" / "model").exists()
+
+    resumed = runner.train(cfg, resume=True, progress=False)
+    assert resumed.steps == finished.steps == EPOCHS
+    assert_same_tree(resumed.params, finished.params)
+    assert_same_tree(load_model(tmp_path / "run" / "model")[0], load_model(finished.run_dir / "model")[0])
+    assert resumed.metrics == finished.metrics
+
+
+def test_run_folder_holds_config_checkpoints_model_and_metrics(finished):
+    d = finished.run_dir
+    assert (d / "config.yaml").is_file() and (d / "metrics.json").is_file()
+    assert sorted(int(p.name) for p in (d / "checkpoints").iterdir()) == [EPOCHS - EVERY, EPOCHS]  # keep: 2
+    assert set(finished.metrics) == {"all", "shallow", "medium", "deep"}
+    assert finished.metrics["all"]["n_test"] == 3
+    assert all(np.isfinite(m[k]) for m in finished.metrics.values() for k in runner.METRICS)
+
+
+def test_evaluate_reloads_the_model_and_reproduces_the_metrics(finished):
+    again = runner.evaluate(finished.run_dir)
+    assert again.metrics == finished.metrics and again.table == finished.table
+    assert_same_tree(again.params, finished.params)
+
+
+def test_resume_refuses_a_changed_config(data_path, finished, tmp_path):
+    changed = tiny_config(data_path, finished.run_dir, fit__finetune__learning_rate=0.5)
+    with pytest.raises(CheckpointError, match=r"saved config differs .* at fit\.finetune\.learning_rate"):
+        runner.train(changed, resume=True, progress=False)
+
+
+def test_a_new_run_does_not_overwrite_checkpoints(data_path, finished):
+    with pytest.raises(ValueError, match="holds checkpoints of an earlier run .* --resume"):
+        runner.train(tiny_config(data_path, finished.run_dir), progress=False)
+
+
+def test_recorded_trials_take_turns_over_depth_levels():
+    levels = np.array([0, 0, 0, 1, 1, 2, 2, 2])
+    test = np.array([1, 1, 1, 1, 0, 1, 1, 0], bool)
+    assert runner.recorded_trials(levels, test, 4) == [0, 3, 5, 1]
+    assert runner.recorded_trials(levels, test, 10) == [0, 3, 5, 1, 6, 2]
+
+
+def test_recording_holds_the_recorded_test_trials_and_the_loss(finished, data_path, tmp_path):
+    path = runner.record(finished.run_dir, tmp_path / "run.rrd")
+    rows, depth = {}, {}
+    for chunk in RrdReader(path).stream():
+        if not chunk.is_static:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+            if chunk.entity_path.endswith("/press_depth"):
+                depth[chunk.entity_path] = np.asarray(chunk.to_record_batch().column("Scalars:scalars").to_pylist())
+    trials = tiny_trials()
+    split = runner.load_split(tiny_config(data_path, finished.run_dir))
+    picked = runner.recorded_trials(trials.depth_level, ~split.train, 4)
+    assert len(picked) == 3  # every test trial: fewer than record.trials
+    n = trials.n_samples - 1
+    expected = {"/training/loss/train": EPOCHS, "/training/loss/val": EPOCHS}
+    for i in picked:
+        base = f"/trials/{('shallow', 'medium', 'deep')[trials.depth_level[i]]}/{rr.escape_entity_path_part(f'trial_{i:03d}')}"
+        expected.update({f"{base}/force/{a}/{k}": n for a in "xyz" for k in FORCE_SERIES})
+        expected.update({f"{base}/position": n, f"{base}/press_depth": n})
+        expected.update({f"{base}/firing/rule_{r}": n for r in range(3)})
+        np.testing.assert_allclose(depth[f"{base}/press_depth"][:, 0], np.clip(-trials.x[i, :n, 2], 0, None), rtol=1e-6)
+    assert rows == expected
