@@ -188,7 +188,7 @@ def _read(where: Path, restore, **items) -> Any:
 
 def latest_step(directory) -> int | None:
     """The newest complete step in ``directory`` (``None`` if there is none or no folder)."""
-    directory = Path(directory)
+    directory = Path(directory).absolute()  # orbax (tensorstore) refuses relative paths
     if not directory.is_dir():
         return None
     with _manager(directory) as m:
@@ -202,7 +202,7 @@ def save_train_state(directory, state: TrainState, config: dict, *, keep: int = 
     before the latest saved one is an error (resume from it, or use a new folder). Returns the
     step folder.
     """
-    directory = Path(directory)
+    directory = Path(directory).absolute()  # orbax (tensorstore) refuses relative paths
     if keep < 1:
         raise ValueError(f"keep: must be >= 1, got {keep}")
     if np.ndim(state.step) != 0:
@@ -246,7 +246,7 @@ def restore_train_state(directory, like: TrainState, step: int | None = None, *,
     error. With ``config``, the saved config must equal it (a resumed run with another config
     would not reproduce the uninterrupted one).
     """
-    directory = Path(directory)
+    directory = Path(directory).absolute()  # orbax (tensorstore) refuses relative paths
     if not directory.is_dir():
         _fail(directory, "checkpoint folder not found")
     raw_like, impls = _without_keys(like)
@@ -291,7 +291,7 @@ def save_model(directory, params: Params, config: dict) -> Path:
     An existing model folder there is replaced; any other existing folder is refused.
     :func:`load_model` reads it back without a template. Returns ``directory``.
     """
-    directory = Path(directory)
+    directory = Path(directory).absolute()  # orbax (tensorstore) refuses relative paths
     config = _json_ready(config, directory)
     if directory.exists() and not _is_model_folder(directory):
         _fail(directory, "exists and is not a fuzzyjax model folder; refusing to overwrite it")
@@ -339,7 +339,7 @@ def _abstract_params(where: Path, layout: dict) -> Params:
 
 def load_model(directory) -> tuple[Params, dict]:
     """Load a model saved by :func:`save_model`: ``(params, config)``; no template needed."""
-    directory = Path(directory)
+    directory = Path(directory).absolute()  # orbax (tensorstore) refuses relative paths
     if not directory.is_dir():
         _fail(directory, "model folder not found")
     with _checkpointer() as c:

@@ -160,7 +160,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True,
     latest. Returns the test metrics of the best parameters.
     """
     cfg = cfg.validate()
-    run_dir = Path(cfg.output).absolute()  # orbax (tensorstore) wants absolute paths
+    run_dir = Path(cfg.output)
     ckpt_dir = run_dir / "checkpoints"
     config = to_dict(cfg)
     _check_output(ckpt_dir, resume)
@@ -214,7 +214,7 @@ def _load_run(run_dir: Path) -> tuple[TrainConfig, Params]:
 
 def evaluate(run_dir) -> RunResult:
     """Reload the model and config of ``run_dir`` and recompute its test metrics (no training)."""
-    run_dir = Path(run_dir).absolute()
+    run_dir = Path(run_dir)
     cfg, params = _load_run(run_dir)
     metrics = test_metrics(params, load_split(cfg))
     steps = checkpoint.latest_step(run_dir / "checkpoints") or 0
@@ -242,7 +242,7 @@ def _loss_history(run_dir: Path, cfg: TrainConfig, params: Params) -> np.ndarray
 def record(run_dir, out_path=None, *, spawn: bool = False) -> Path:
     """Write a Rerun recording of ``record.trials`` test trials and the loss curve of the run in
     ``run_dir`` (default file: ``run_dir/recording.rrd``). Returns the path."""
-    run_dir = Path(run_dir).absolute()
+    run_dir = Path(run_dir)
     cfg, params = _load_run(run_dir)
     split = load_split(cfg)
     x, dt = split.trials.x, split.trials.dt
