@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import clustering, lstsq
-from .config import FitConfig
+from .config import FinetuneConfig, FitConfig
 from .model import Params, Scaler, init_params, normalized_firing_one
 from .polynomial import consequent_features, n_monomials
 from .train import Batch, TrainState, finetune
@@ -86,6 +86,18 @@ def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
         max_clusters=c.max_rules, weights=np.asarray(w), seed=seed), z.dtype)
 
 
+def split_validation(weights, val_weights, key, cfg: FinetuneConfig):
+    """Training and early-stopping weights ``(N,)``: ``val_weights`` if any is nonzero, else a
+    random ``cfg.val_fraction`` of the training weight drawn with ``key`` (none without
+    fine-tuning). Jit- and vmap-able."""
+    if cfg.epochs == 0 or cfg.val_fraction == 0:
+        return weights, val_weights
+    held = jax.random.uniform(key, weights.shape) < cfg.val_fraction
+    use_split = jnp.sum(val_weights) == 0
+    return (jnp.where(use_split & held, 0.0, weights),
+            jnp.where(use_split, jnp.where(held, weights, 0.0), val_weights))
+
+
 @functools.partial(jax.jit, static_argnames=("config",))
 def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig) -> tuple[Params, FitInfo]:
     """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
@@ -109,14 +121,7 @@ def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig) -
     else:
         sigma, unc = spread, c.uncertainty * spread
 
-    if fc.epochs > 0 and fc.val_fraction > 0:
-        # hold out part of the training weight when the caller gave no validation set
-        held = jax.random.uniform(k_val, weights.shape) < fc.val_fraction
-        use_split = jnp.sum(val_weights) == 0
-        train_w = jnp.where(use_split & held, 0.0, weights)
-        val_w = jnp.where(use_split, jnp.where(held, weights, 0.0), val_weights)
-    else:
-        train_w, val_w = weights, val_weights
+    train_w, val_w = split_validation(weights, val_weights, k_val, fc)
 
     k = n_monomials(z.shape[1], mc.degree) * u.shape[1]
     theta0 = jnp.zeros((centres.shape[0], y.shape[1], k), z.dtype)

@@ -16,7 +16,6 @@ from typing import Callable
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import membership
 from .polynomial import consequent_features, n_monomials

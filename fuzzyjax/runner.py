@@ -35,7 +35,7 @@ import yaml
 from . import checkpoint
 from .config import load_config, to_dict
 from .data import Trials, dynamics_dataset, load_or_simulate, stratified_split
-from .fit import check_data, fit_rules, initial_centres
+from .fit import check_data, fit_rules, initial_centres, split_validation
 from .metrics import summary
 from .model import Params, predict
 from .recording import trial_record, write_recording
@@ -89,12 +89,8 @@ def _training_batch(cfg: TrainConfig, split: Split, key) -> Batch:
     """The training trials' samples, flattened, with the validation hold-out of
     :func:`fuzzyjax.fit.fit_rules` (a random ``finetune.val_fraction`` of the samples)."""
     flat = lambda a: a[split.train].reshape(-1, a.shape[-1])  # noqa: E731
-    z, y, u, w, _ = check_data(flat(split.z), flat(split.y), flat(split.u))
-    fc = cfg.fit.finetune
-    if fc.epochs > 0 and fc.val_fraction > 0:
-        held = jax.random.uniform(key, w.shape) < fc.val_fraction
-        return Batch(z, u, y, jnp.where(held, 0.0, w), jnp.where(held, w, 0.0))
-    return Batch(z, u, y, w, jnp.zeros_like(w))
+    z, y, u, w, vw = check_data(flat(split.z), flat(split.y), flat(split.u))
+    return Batch(z, u, y, *split_validation(w, vw, key, cfg.fit.finetune))
 
 
 def initial_state(cfg: TrainConfig, split: Split, progress: bool = False) -> tuple[TrainState, Batch]:

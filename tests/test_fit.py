@@ -1,6 +1,4 @@
-import dataclasses
 import functools
-import warnings
 
 import jax
 import jax.numpy as jnp
