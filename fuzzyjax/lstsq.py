@@ -9,6 +9,8 @@ the weighted median absolute residual (MAD).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -28,8 +30,9 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     Cholesky returns NaN); ``refine`` steps of iterative refinement recompute the gradient from
     ``X`` itself, since forming ``X^T W X`` squares the condition number.
     """
+    mm = functools.partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST)  # no TF32 on GPUs
     Xw = X * w[:, None]
-    A = X.T @ Xw
+    A = mm(X.T, Xw)
     lam = ridge * jnp.sum(w)
     d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0) + lam) + jnp.finfo(X.dtype).tiny ** 0.25
     Xs, Xws = X / d, Xw / d
@@ -37,10 +40,10 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     evals, evecs = jnp.linalg.eigh(A / (d[:, None] * d[None, :]) + jnp.diag(pen))
     floor = jnp.finfo(X.dtype).eps * X.shape[1] * jnp.max(evals) + jnp.finfo(X.dtype).tiny
     inv = 1.0 / jnp.maximum(evals, floor)
-    solve = lambda b: evecs @ (inv * (evecs.T @ b))  # noqa: E731
-    theta_s = solve(Xws.T @ y)
+    solve = lambda b: mm(evecs, inv * mm(evecs.T, b))  # noqa: E731
+    theta_s = solve(mm(Xws.T, y))
     for _ in range(refine):
-        grad = Xws.T @ (y - Xs @ theta_s) - pen * theta_s
+        grad = mm(Xws.T, y - mm(Xs, theta_s)) - pen * theta_s
         theta_s = theta_s + solve(grad)
     return theta_s / d
 
@@ -71,7 +74,7 @@ def robust_lstsq(X, y, w, *, ridge: float = 1e-6, huber_delta: float | None = 1.
         return theta
 
     def step(theta, _):
-        r = y - X @ theta
+        r = y - jnp.matmul(X, theta, precision=jax.lax.Precision.HIGHEST)
         scale = _MAD_TO_SIGMA * weighted_median(jnp.abs(r), w)
         # a perfect fit (scale 0) must not divide by zero: fall back to a tiny scale
         scale = jnp.maximum(scale, jnp.finfo(X.dtype).eps * (1.0 + jnp.max(jnp.abs(y))))

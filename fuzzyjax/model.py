@@ -105,7 +105,7 @@ def _b_weighted(params, log_lo, log_hi, y_rules):
 def _nie_tan(params, log_lo, log_hi, y_rules):
     # Nie & Tan (2008): centre of the firing interval; b fixed at 1/2
     w = jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))
-    return w @ y_rules
+    return jnp.sum(w[:, None] * y_rules, axis=0)
 
 
 def _km_centre(params, log_lo, log_hi, y_rules):
@@ -159,7 +159,8 @@ def standardise(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, 
 def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Array:
     """Consequent of every rule for one standardised sample: ``(R, m)`` in standardised units."""
     phi = consequent_features(z_std, u_std, params.degree)
-    return params.theta @ phi
+    # full float32 products: the GPU default (TF32) loses three digits against the references
+    return jnp.matmul(params.theta, phi, precision=jax.lax.Precision.HIGHEST)
 
 
 def predict_one(params: Params, z: jax.Array, u: jax.Array) -> jax.Array:
