@@ -318,6 +318,20 @@ def fuzzy_cmeans(
     return centres, jnp.exp(_log_memberships(data, centres, m))
 
 
+def _as_partition(data, centres, memberships, m):
+    """Checked ``(data (N, d), centres (C, d), memberships (N, C))`` in the data dtype."""
+    data = _as_data(data)
+    n, d = data.shape
+    centres = jnp.asarray(centres, data.dtype)
+    if centres.ndim != 2 or centres.shape[1] != d:
+        raise ValueError(f"centres must have shape (C, {d}); got {centres.shape}")
+    u = jnp.asarray(memberships, data.dtype)
+    if u.shape != (n, centres.shape[0]):
+        raise ValueError(f"memberships must have shape ({n}, {centres.shape[0]}); got {u.shape}")
+    _check_m(m)
+    return data, centres, u
+
+
 def fcm_objective(data, centres, memberships, m=2.0, weights=None) -> jax.Array:
     """Fuzzy c-means objective J_m = Σ_i Σ_j w_i u_ij^m ‖x_i − c_j‖² (Bezdek 1981).
 
@@ -328,15 +342,8 @@ def fcm_objective(data, centres, memberships, m=2.0, weights=None) -> jax.Array:
     Returns:
       scalar J_m, of the data dtype.
     """
-    data = _as_data(data)
-    n, d = data.shape
-    centres = jnp.asarray(centres, data.dtype)
-    if centres.ndim != 2 or centres.shape[1] != d:
-        raise ValueError(f"centres must have shape (C, {d}); got {centres.shape}")
-    u = jnp.asarray(memberships, data.dtype)
-    if u.shape != (n, centres.shape[0]):
-        raise ValueError(f"memberships must have shape ({n}, {centres.shape[0]}); got {u.shape}")
-    _check_m(m)
+    data, centres, u = _as_partition(data, centres, memberships, m)
+    n = data.shape[0]
     w = _as_weights(weights, n, data.dtype)
     return jnp.sum(w[:, None] * u**m * _sq_dists(data, centres))
 
@@ -359,15 +366,8 @@ def cluster_spreads(
     Returns:
       (C, d) spreads, of the data dtype.
     """
-    data = _as_data(data)
-    n, d = data.shape
-    centres = jnp.asarray(centres, data.dtype)
-    if centres.ndim != 2 or centres.shape[1] != d:
-        raise ValueError(f"centres must have shape (C, {d}); got {centres.shape}")
-    u = jnp.asarray(memberships, data.dtype)
-    if u.shape != (n, centres.shape[0]):
-        raise ValueError(f"memberships must have shape ({n}, {centres.shape[0]}); got {u.shape}")
-    _check_m(m)
+    data, centres, u = _as_partition(data, centres, memberships, m)
+    n = data.shape[0]
     if not _is_traced(min_spread) and not float(min_spread) >= 0:
         raise ValueError(f"min_spread must be >= 0; got {min_spread}")
     w = _as_weights(weights, n, data.dtype)
