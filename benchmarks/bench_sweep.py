@@ -42,7 +42,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         for name in cfg.sweep.models:
             t0 = time.perf_counter()
             res = evaluate(model_spec(name, cfg.fit), z, u, y, y, train, keys, trials.depth_level,
-                           val_masks=val if cfg.sweep.val_trials > 0 else None, batch_size=cfg.sweep.batch_size)
+                           val_masks=val if cfg.sweep.val_trials > 0 else None, batch_size=cfg.sweep.batch_size,
+                           devices=cfg.sweep.devices)
             wall = time.perf_counter() - t0
             rows.append({"pass": rep, "model": name, "wall_s": wall, "rmse": float(np.mean(res["rmse"]))})
             print(f"{rep:>4} {name:12s} {wall:8.2f} {len(grid) / wall:8.1f} {rows[-1]['rmse']:15.3f}", flush=True)

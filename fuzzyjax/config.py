@@ -161,6 +161,13 @@ def _check_models(models, batch_size, path: str) -> None:
     _check(batch_size is None or batch_size >= 1, f"{prefix}batch_size", f"must be null or >= 1, got {batch_size}")
 
 
+def _check_devices(devices, path: str) -> None:
+    # only >= 1 here: the visible device count is checked when the sweep runs
+    # (fuzzyjax.sweep.point_mesh), since asking JAX at load time would start its backend
+    # before a multi-host job could call jax.distributed.initialize()
+    _check(devices is None or devices >= 1, path, f"must be null (all visible devices) or >= 1, got {devices}")
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """The few-shot sweep: every fraction x seed x model (see ``experiments/fewshot.py``)."""
@@ -168,7 +175,8 @@ class SweepConfig:
     fractions: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9)
     seeds: int = 10
     models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl")
-    batch_size: int | None = 10  # sweep points vmapped at once (memory bound)
+    batch_size: int | None = 10  # sweep points vmapped at once per device (memory bound)
+    devices: int | None = None  # devices the points are split over; None: all visible, 1: no sharding
     val_trials: float = 0.0  # fraction of training trials held out for early stopping; 0: sample split
     output: str = "results/fewshot"
 
@@ -179,6 +187,7 @@ class SweepConfig:
         _check(self.seeds >= 1, f"{path}.seeds", f"must be >= 1, got {self.seeds}")
         _check(0 <= self.val_trials < 1, f"{path}.val_trials", f"must be in [0, 1), got {self.val_trials}")
         _check_models(self.models, self.batch_size, path)
+        _check_devices(self.devices, f"{path}.devices")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,6 +226,7 @@ class CompareConfig:
     seeds: int = 10
     models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl_ls", "it2pfmbl")
     batch_size: int | None = 10
+    devices: int | None = None  # as SweepConfig.devices
     robustness: RobustnessConfig = RobustnessConfig()
     output: str = "results/compare"
     fit: FitConfig = FitConfig()
@@ -225,6 +235,7 @@ class CompareConfig:
         _check(0 < self.fraction < 1, "fraction", f"must be in (0, 1), got {self.fraction}")
         _check(self.seeds >= 1, "seeds", f"must be >= 1, got {self.seeds}")
         _check_models(self.models, self.batch_size, "")
+        _check_devices(self.devices, "devices")
         for name in ("data", "robustness", "fit"):
             getattr(self, name).validate(name)
         _check(self.fit.clustering.n_rules is not None, "fit.clustering.n_rules",

@@ -48,7 +48,8 @@ def run_fewshot(cfg: FewshotConfig) -> list[dict]:
     for name in cfg.sweep.models:
         t0 = time.perf_counter()
         res = evaluate(model_spec(name, cfg.fit), z, u, y, y, train, keys, trials.depth_level,
-                       val_masks=val if cfg.sweep.val_trials > 0 else None, batch_size=cfg.sweep.batch_size)
+                       val_masks=val if cfg.sweep.val_trials > 0 else None, batch_size=cfg.sweep.batch_size,
+                       devices=cfg.sweep.devices)
         timing[name] = time.perf_counter() - t0
         print(f"fewshot: {name}: {len(grid)} fits in {timing[name]:.1f} s", file=sys.stderr, flush=True)
         for i, (f, s) in enumerate(grid):
@@ -73,7 +74,7 @@ def run_compare(cfg: CompareConfig) -> dict:
         spec = model_spec(name, cfg.fit)
         t0 = time.perf_counter()
         results[name] = {cond: evaluate(spec, z, u, y_train, y, train, keys, trials.depth_level,
-                                        batch_size=cfg.batch_size)
+                                        batch_size=cfg.batch_size, devices=cfg.devices)
                          for cond, y_train in zip(CONDITIONS, (y, y_bad))}
         timing[name] = time.perf_counter() - t0
         print(f"compare: {name}: {2 * cfg.seeds} fits in {timing[name]:.1f} s", file=sys.stderr, flush=True)

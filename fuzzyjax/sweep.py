@@ -4,6 +4,13 @@
 Each sweep point is a full :func:`fuzzyjax.fit_rules` (FCM, robust LS, fine-tuning); the points
 run through ``jax.lax.map`` with ``batch_size`` points vmapped at a time, so memory is bounded
 while the whole sweep remains one jitted program (no Python loop of fits).
+
+Sharding: the points are independent, so they are split over the devices of a 1-D
+:class:`jax.sharding.Mesh` (axis ``"points"``, :func:`point_mesh`); each device runs the same
+``lax.map`` over its own block of ``P / devices`` points (``batch_size`` is the per-device memory
+bound) while the data ``z, u, y`` are replicated. ``P`` is padded to a multiple of the device
+count with copies of the last point and the padding is dropped from the results. See
+``docs/performance.md``.
 """
 
 from __future__ import annotations
@@ -13,43 +20,177 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .baselines import ModelSpec
 from .fit import fit_rules, sample_centres
 from .model import Params, predict_one
 
+POINTS = "points"  # the mesh axis the sweep points are split over
 
-@functools.partial(jax.jit, static_argnames=("spec", "batch_size"))
-def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size: int | None = None) -> Params:
+
+def point_mesh(devices: int | None = None) -> Mesh | None:
+    """The 1-D mesh ``("points",)`` over the first ``devices`` of :func:`jax.devices` (``None``:
+    all of them; on several hosts, after ``jax.distributed.initialize()``, that is every device
+    of every process). Returns ``None`` for one device: no sharding, the plain single-device
+    program."""
+    available = jax.devices()
+    n = len(available) if devices is None else devices
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= len(available):
+        raise ValueError(f"sweep.devices: must be null or in 1..{len(available)} "
+                         f"(the visible {available[0].platform} devices), got {devices!r}")
+    if jax.process_count() > 1 and n != len(available):
+        # every process must own a part of the mesh, or it has nothing to run
+        raise ValueError(f"sweep.devices: with {jax.process_count()} processes use all "
+                         f"{len(available)} devices (null), got {devices!r}")
+    return None if n == 1 else Mesh(np.asarray(available[:n]), (POINTS,))
+
+
+def _pad_index(n_points: int, mesh: Mesh | None) -> np.ndarray:
+    """Row index that pads ``n_points`` to a multiple of the mesh size with the last point.
+
+    Padding repeats a real point (real weights: no empty training set, no NaN in the
+    padding) rather than zeros; its results are dropped."""
+    size = 1 if mesh is None else mesh.size
+    return np.minimum(np.arange(-(-n_points // size) * size), n_points - 1)
+
+
+def _place(x, mesh: Mesh | None, spec: PartitionSpec):
+    """``x`` as a global array laid out as ``spec`` on ``mesh`` (unchanged for ``mesh=None``).
+
+    ``make_array_from_callback`` rather than ``device_put``: it also works on several hosts,
+    where every process holds the same host copy of the (small) sweep inputs."""
+    if mesh is None:
+        return x
+    sharding = NamedSharding(mesh, spec)
+    if isinstance(x, jax.Array) and x.sharding == sharding:
+        return x
+    if not (isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jax.dtypes.prng_key)):
+        x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+
+
+def _over_points(body, mesh: Mesh | None, n_sharded: int):
+    """``body(*sharded, *replicated)`` as is (``mesh=None``) or run per device on its block of
+    the leading axis of the first ``n_sharded`` arguments, the rest replicated.
+
+    ``shard_map`` rather than ``jit`` with ``in_shardings``/``out_shardings``: ``lax.map`` with
+    ``batch_size`` reshapes the points axis to ``(steps, batch)`` and scans over ``steps``, so
+    under automatic partitioning the sharded axis becomes a loop axis. Checked on jax 0.10
+    (2 CPU devices, ``lax.map(batch_size=2)`` of a while loop over 8 sharded points): XLA
+    all-gathers the points and every device runs all 4 steps — replicated work, no speed-up.
+    ``shard_map`` states the split instead: every device runs the unchanged ``lax.map`` over
+    its own ``P / devices`` points, ``batch_size`` bounds each device's memory, and there is no
+    communication (the points are independent), so the per-point numbers are those of the
+    single-device program up to float32 reassociation.
+
+    ``check_vma=False``: the varying-across-devices type checks guard collectives, and there
+    are none; with them on, every loop carry started from a constant in the fit (FCM, IRLS,
+    training) would need a ``pcast`` to "varying" in modules that know nothing of meshes.
+    """
+    if mesh is None:
+        return body
+
+    def wrapped(*args):
+        specs = tuple(PartitionSpec(POINTS) if i < n_sharded else PartitionSpec() for i in range(len(args)))
+        return jax.shard_map(body, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(POINTS),
+                             check_vma=False)(*args)
+
+    return wrapped
+
+
+@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "mesh"))
+def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size, mesh) -> Params:
+    n_rules = spec.config.clustering.n_rules
+    u = u[:, spec.columns((u.shape[1] - 1) // 3)]
+
+    def block(weights, val_weights, keys, z, y, u):
+        def one(args):
+            w, vw, key = args
+            k_init, k_fit = jax.random.split(key)
+            centres0 = sample_centres(z, w, n_rules, k_init)
+            params, _ = fit_rules(z, y, u, w, vw, centres0, k_fit, spec.config)
+            return params
+
+        return jax.lax.map(one, (weights, val_weights, keys), batch_size=batch_size)
+
+    return _over_points(block, mesh, 3)(weights, val_weights, keys, z, y, u)
+
+
+@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "mesh"))
+def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, mesh) -> jax.Array:
+    u = u[:, spec.columns((u.shape[1] - 1) // 3)]
+
+    def block(params, z, u):
+        one = lambda p: jax.vmap(predict_one, in_axes=(None, 0, 0))(p, z, u)  # noqa: E731
+        return jax.lax.map(one, params, batch_size=batch_size)
+
+    return _over_points(block, mesh, 1)(params, z, u)
+
+
+def _check_rules(spec: ModelSpec) -> None:
+    if spec.config.clustering.n_rules is None:
+        raise ValueError("clustering.n_rules: a sweep needs a fixed rule count (set it in the config)")
+
+
+def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size: int | None = None,
+             devices: int | None = None) -> Params:
     """Fit ``spec`` once per row of ``weights, val_weights: (P, N)`` (training and early-stopping
     samples; an all-zero validation row falls back to a random sample split) with ``keys: (P,)``;
     ``u`` is the full dynamics signal (the spec selects its columns). Returns stacked :class:`Params` (leading
-    axis ``P``). ``spec.config.clustering.n_rules`` must be set (the rule count is static)."""
-    n_rules = spec.config.clustering.n_rules
-    if n_rules is None:
-        raise ValueError("clustering.n_rules: a sweep needs a fixed rule count (set it in the config)")
-    u = u[:, spec.columns((u.shape[1] - 1) // 3)]
+    axis ``P``). ``spec.config.clustering.n_rules`` must be set (the rule count is static).
 
-    def one(args):
-        w, vw, key = args
-        k_init, k_fit = jax.random.split(key)
-        centres0 = sample_centres(z, w, n_rules, k_init)
-        params, _ = fit_rules(z, y, u, w, vw, centres0, k_fit, spec.config)
-        return params
+    ``devices`` (``None``: all visible, 1: no sharding; see :func:`point_mesh`) split the points
+    over a mesh; ``batch_size`` points are vmapped at a time on each device. The result is
+    sharded along ``P`` when ``P`` divides evenly (else the padding is cut off and the layout
+    is left to JAX)."""
+    _check_rules(spec)
+    mesh = point_mesh(devices)
+    n = weights.shape[0]
+    idx = _pad_index(n, mesh)
+    sharded = [_place(a[idx], mesh, PartitionSpec(POINTS)) for a in (weights, val_weights, keys)]
+    data = [_place(a, mesh, PartitionSpec()) for a in (z, y, u)]
+    params = _fit_points(spec, *data, *sharded, batch_size=batch_size, mesh=mesh)
+    return params if len(idx) == n else jax.tree.map(lambda a: a[:n], params)
 
-    return jax.lax.map(one, (weights, val_weights, keys), batch_size=batch_size)
+
+def predict_many(spec: ModelSpec, params: Params, z, u, batch_size: int | None = None,
+                 devices: int | None = None) -> jax.Array:
+    """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z, u``,
+    split over ``devices`` as :func:`fit_many`."""
+    mesh = point_mesh(devices)
+    n = jax.tree.leaves(params)[0].shape[0]
+    idx = _pad_index(n, mesh)
+    if len(idx) != n:
+        params = jax.tree.map(lambda a: a[idx], params)
+    params = jax.tree.map(lambda a: _place(a, mesh, PartitionSpec(POINTS)), params)
+    z, u = (_place(a, mesh, PartitionSpec()) for a in (z, u))
+    pred = _predict_points(spec, params, z, u, batch_size=batch_size, mesh=mesh)
+    return pred if len(idx) == n else pred[:n]
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "batch_size"))
-def predict_many(spec: ModelSpec, params: Params, z, u, batch_size: int | None = None) -> jax.Array:
-    """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z, u``."""
-    u = u[:, spec.columns((u.shape[1] - 1) // 3)]
-    one = lambda p: jax.vmap(predict_one, in_axes=(None, 0, 0))(p, z, u)  # noqa: E731
-    return jax.lax.map(one, params, batch_size=batch_size)
+@jax.jit
+def _scores(pred, y_test, test, level_masks):
+    """:func:`fuzzyjax.metrics.summary` per point over all test trials and per level
+    (``level_masks: (L, trials)``); ``pred: (P, trials * T, m)``, ``test: (P, trials)``."""
+    from . import metrics
+
+    pred = pred.reshape(pred.shape[0], *y_test.shape[:2], -1)
+    summary = jax.vmap(metrics.summary, in_axes=(0, None, 0))
+    return summary(pred, y_test, test), [summary(pred, y_test, test * sel) for sel in level_masks]
+
+
+def _to_host(a) -> np.ndarray:
+    """NumPy copy of a (possibly multi-host) global array."""
+    if getattr(a, "is_fully_addressable", True):
+        return np.asarray(a)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(a, tiled=True))
 
 
 def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, val_masks=None,
-             batch_size: int | None = None) -> dict:
+             batch_size: int | None = None, devices: int | None = None) -> dict:
     """Fit and score ``spec`` at every sweep point.
 
     ``z, u: (trials, T, .)``, ``y_train, y_test: (trials, T, m)`` (the training targets may be
@@ -58,22 +199,32 @@ def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, 
     stopping (``None``: a random sample split inside each fit); ``keys: (P,)``; ``levels: (trials,)`` depth levels. Returns a dict
     of NumPy arrays with leading axis ``P``: the :func:`fuzzyjax.metrics.summary` entries over
     all test trials, and the same per level under ``"level<k>/<name>"``.
-    """
-    from . import metrics
 
+    ``devices``: how many devices the points are split over (``None``: all visible, 1: one
+    device; see :func:`fit_many`); ``batch_size`` points are vmapped at a time on each device.
+    """
+    _check_rules(spec)
+    mesh = point_mesh(devices)
     trials, t, _ = z.shape
-    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)  # noqa: E731
-    masks = jnp.asarray(train_masks, jnp.float32)
-    val = jnp.zeros_like(masks) if val_masks is None else jnp.asarray(val_masks, jnp.float32) * masks
+    flat = lambda a: np.asarray(a).reshape(trials * t, -1)  # noqa: E731
+    masks = np.asarray(train_masks, np.float32)
+    n = masks.shape[0]
+    val = np.zeros_like(masks) if val_masks is None else np.asarray(val_masks, np.float32) * masks
+    # pad the points once: fit, predict and score all work on the padded, sharded rows
+    idx = _pad_index(n, mesh)
+    masks, val, keys = masks[idx], val[idx], keys[idx]
     # (P, trials * T): a sample counts if its trial does
-    weights, val_weights = jnp.repeat(masks - val, t, axis=1), jnp.repeat(val, t, axis=1)
-    params = fit_many(spec, flat(z), flat(y_train), flat(u), weights, val_weights, keys, batch_size)
-    pred = predict_many(spec, params, flat(z), flat(u), batch_size).reshape(masks.shape[0], trials, t, -1)
-    y_test = jnp.asarray(y_test)
-    test = 1.0 - masks
-    out = jax.vmap(metrics.summary, in_axes=(0, None, 0))(pred, y_test, test)
-    for level in np.unique(levels):
-        sel = jnp.asarray(levels == level, jnp.float32)
-        per = jax.vmap(metrics.summary, in_axes=(0, None, 0))(pred, y_test, test * sel)
+    weights, val_weights = np.repeat(masks - val, t, axis=1), np.repeat(val, t, axis=1)
+    rows = PartitionSpec(POINTS)
+    weights, val_weights, keys, test = (_place(a, mesh, rows) for a in (weights, val_weights, keys, 1.0 - masks))
+    zf, uf, yf, y_test = (_place(a, mesh, PartitionSpec())
+                          for a in (flat(z), flat(u), flat(y_train), np.asarray(y_test)))
+    params = _fit_points(spec, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh)
+    pred = _predict_points(spec, params, zf, uf, batch_size=batch_size, mesh=mesh)
+    level_values = np.unique(levels)
+    level_masks = _place(np.stack([np.asarray(levels == k, np.float32) for k in level_values]), mesh, PartitionSpec())
+    overall, per_level = _scores(pred, y_test, test, level_masks)
+    out = dict(overall)
+    for level, per in zip(level_values, per_level):
         out.update({f"level{int(level)}/{k}": v for k, v in per.items()})
-    return {k: np.asarray(v) for k, v in out.items()}
+    return {k: _to_host(v)[:n] for k, v in out.items()}
