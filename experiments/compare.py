@@ -5,7 +5,7 @@
 The protocol is :func:`fuzzyjax.protocols.run_compare`: for every model, mean +- std over seeds
 of SRMSE and SMAE on the test trials, overall and per depth, with the measured training forces
 and with corrupted ones (extra noise and outliers; testing always against the measured forces).
-Writes ``summary.md``, ``summary.csv``, ``summary.json``, ``compare.png`` and the resolved
+Writes ``summary.md``, ``summary.csv``, ``summary.json``, ``wins.json``, ``timing.json``, ``compare.png`` and the resolved
 config to ``output``. Same as ``fuzzyjax compare CONFIG``.
 """
 

@@ -84,7 +84,8 @@ def wins(results: dict, model: str = "it2pfmbl") -> dict:
 
 
 def write_compare(out_dir: Path, results: dict, timing: dict) -> None:
-    """``summary.csv``, ``summary.json`` (``{model: {srmse_mean, ...}}``), ``summary.md``, ``compare.png``."""
+    """``summary.csv``, ``summary.json`` (``{model: {srmse_mean, ...}}``, models only),
+    ``wins.json`` (seeds won by it2pfmbl), ``timing.json``, ``summary.md``, ``compare.png``."""
     rows = table_rows(results)
     with open(out_dir / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -97,10 +98,11 @@ def write_compare(out_dir: Path, results: dict, timing: dict) -> None:
         entry = summary.setdefault(r["model"], {})
         prefix = "" if r["condition"] == "clean" else "robust_"
         entry.update({prefix + k: r[k] for k in ("srmse_mean", "srmse_std", "smae_mean", "smae_std")})
-    summary["_wins_it2pfmbl"] = wins(results)
-    summary["_timing_s"] = timing
+    win = wins(results)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out_dir / "summary.md").write_text(markdown(rows, summary["_wins_it2pfmbl"]))
+    (out_dir / "wins.json").write_text(json.dumps(win, indent=2))
+    (out_dir / "timing.json").write_text(json.dumps(timing, indent=2))
+    (out_dir / "summary.md").write_text(markdown(rows, win))
     plot_compare(rows, out_dir / "compare.png")
 
 
