@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from . import metrics
 from .baselines import ModelSpec
 from .fit import fit_rules, sample_centres
 from .model import Params, predict_one
@@ -173,8 +174,6 @@ def predict_many(spec: ModelSpec, params: Params, z, u, batch_size: int | None =
 def _scores(pred, y_test, test, level_masks):
     """:func:`fuzzyjax.metrics.summary` per point over all test trials and per level
     (``level_masks: (L, trials)``); ``pred: (P, trials * T, m)``, ``test: (P, trials)``."""
-    from . import metrics
-
     pred = pred.reshape(pred.shape[0], *y_test.shape[:2], -1)
     summary = jax.vmap(metrics.summary, in_axes=(0, None, 0))
     return summary(pred, y_test, test), [summary(pred, y_test, test * sel) for sel in level_masks]

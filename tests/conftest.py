@@ -12,3 +12,13 @@ def x64():
     """Run a test in float64 (the verification switch)."""
     with jax.enable_x64(True):
         yield
+
+
+@pytest.fixture(scope="module")
+def data_path(tmp_path_factory):
+    """A tiny synthetic trial set on disk (``test_runner.tiny_trials``), for runner and CLI tests."""
+    from test_runner import tiny_trials
+
+    path = tmp_path_factory.mktemp("data") / "tiny.npz"
+    tiny_trials().save(path)
+    return path

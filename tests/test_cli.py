@@ -10,7 +10,6 @@ import yaml
 
 from fuzzyjax import cli
 
-from test_runner import tiny_trials
 
 # after a failed read of a damaged checkpoint, tensorstore callbacks report "Event loop is closed"
 # as unraisable exceptions (see tests/test_checkpoint.py); the CLI hides exactly those
@@ -33,12 +32,6 @@ def write_config(tmp_path: Path, data_path: Path) -> Path:
     path.write_text(yaml.safe_dump(config))
     return path
 
-
-@pytest.fixture(scope="module")
-def data_path(tmp_path_factory):
-    path = tmp_path_factory.mktemp("data") / "tiny.npz"
-    tiny_trials().save(path)
-    return path
 
 
 @pytest.fixture(scope="module")

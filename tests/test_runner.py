@@ -56,13 +56,6 @@ def tiny_config(data_path, output, **changes) -> TrainConfig:
 
 
 @pytest.fixture(scope="module")
-def data_path(tmp_path_factory):
-    path = tmp_path_factory.mktemp("data") / "tiny.npz"
-    tiny_trials().save(path)
-    return path
-
-
-@pytest.fixture(scope="module")
 def finished(data_path, tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "full"
     return runner.train(tiny_config(data_path, out), progress=False)

@@ -13,10 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fuzzyjax.baselines import model_spec
-from fuzzyjax.config import ClusteringConfig, FewshotConfig, FinetuneConfig, FitConfig, CompareConfig, from_dict
-from fuzzyjax.data import stratified_split
-from fuzzyjax.polynomial import dynamics_inputs
+from fuzzyjax.config import FewshotConfig, CompareConfig, from_dict
 from fuzzyjax.sweep import evaluate, fit_many, point_mesh, predict_many
 
 # float32 reassociation only: a device's block is vmapped in other batch widths than the
