@@ -1,21 +1,63 @@
 """Robust, ridge-regularised weighted least squares for the rule consequents.
 
 The systems are solved through the normal equations after Jacobi (column) scaling, with a ridge
-penalty and floored eigenvalues, so rank deficiency, rounding or too few samples give a
-regularised answer, never NaN. Robustness: Huber loss by
+penalty and a Cholesky factorisation with floored pivots written in plain ``jnp`` (no LAPACK
+custom calls: see :func:`floored_cholesky`), so rank deficiency, rounding or too few samples give
+a regularised answer, never NaN. Robustness: Huber loss by
 iteratively reweighted least squares (IRLS), the residual scale re-estimated each iteration by
 the weighted median absolute residual (MAD).
 """
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 
 LS_MODES = ("local", "global")
 _MAD_TO_SIGMA = 1.4826  # MAD of a standard normal is 1/1.4826
+
+
+def _mm(a, b):
+    # full float32 products: the GPU default (TF32) loses three digits against the references
+    return jnp.matmul(a, b, precision=jax.lax.Precision.HIGHEST)
+
+
+def floored_cholesky(S: jax.Array, floor: jax.Array) -> jax.Array:
+    """Lower Cholesky factor ``L: (K, K)`` of a symmetric ``S: (K, K)``, every pivot floored.
+
+    Written with ``jnp`` operations in a ``lax.fori_loop`` over the ``K`` columns (exact after
+    ``K`` steps) rather than ``jnp.linalg.cholesky``: on XLA:CPU the batched LAPACK kernels
+    (``potrf``, ``syevd``, ``trsm``) split their batch over the intra-op thread pool and block
+    until it is done, which deadlocks when several forced host devices run such kernels at
+    once (``docs/performance.md``). A pivot below ``floor`` (a nearly singular matrix that
+    rounding made indefinite) is raised to ``floor``, so ``L L^T = S + E`` with ``E`` a
+    nonnegative diagonal that is zero wherever the pivots stay above the floor; never NaN.
+    """
+    k = S.shape[-1]
+    rows = jnp.arange(k)
+
+    def column(j, carry):
+        rest, L = carry  # rest: the Schur complement of the first j columns (zero outside j:, j:)
+        pivot = jnp.sqrt(jnp.maximum(rest[j, j], floor))
+        col = jnp.where(rows > j, rest[:, j], 0.0) / pivot
+        col = col.at[j].set(pivot)
+        return rest - col[:, None] * col[None, :], L.at[:, j].set(col)
+
+    _, L = jax.lax.fori_loop(0, k, column, (S, jnp.zeros_like(S)))
+    return L
+
+
+def lower_inverse(L: jax.Array) -> jax.Array:
+    """``L^{-1}`` of a lower-triangular ``L: (K, K)`` with a positive diagonal, by forward
+    substitution row by row (``K`` steps, no LAPACK ``trsm``; see :func:`floored_cholesky`)."""
+    k = L.shape[-1]
+    eye = jnp.eye(k, dtype=L.dtype)
+
+    def row(i, inv):
+        below = jnp.where(jnp.arange(k) < i, L[i], 0.0)  # L[i, :i]
+        return inv.at[i].set((eye[i] - _mm(below, inv)) / L[i, i])
+
+    return jax.lax.fori_loop(0, k, row, jnp.zeros_like(L))
 
 
 def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: int = 2) -> jax.Array:
@@ -25,25 +67,30 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     ``theta: (K,)``. The penalty is absolute, not relative to each column's norm: a regressor
     that barely varies in the training data (a cross term of two axes that moved together in a
     few trials) gets a small coefficient instead of a huge one that explodes off the training
-    distribution. The system is Jacobi-scaled and solved by a symmetric eigendecomposition with
-    eigenvalues floored (rounding can make a nearly singular float32 matrix indefinite, where
-    Cholesky returns NaN); ``refine`` steps of iterative refinement recompute the gradient from
-    ``X`` itself, since forming ``X^T W X`` squares the condition number.
+    distribution.
+
+    The normal equations are Jacobi-scaled (unit diagonal) and factored by
+    :func:`floored_cholesky` with the pivot floor ``eps * K * max(diag) + tiny``: rounding can
+    make a nearly singular float32 matrix indefinite, where an unfloored Cholesky returns NaN.
+    The floor plays the part of an eigenvalue floor, on the pivots: directions the data do not
+    determine get a factor that is at least the floor instead of zero or negative. ``refine``
+    steps of iterative refinement recompute the gradient from ``X`` itself (forming
+    ``X^T W X`` squares the condition number), which also removes the floor's perturbation
+    wherever the system is not singular to working precision.
     """
-    mm = functools.partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST)  # no TF32 on GPUs
     Xw = X * w[:, None]
-    A = mm(X.T, Xw)
+    A = _mm(X.T, Xw)
     lam = ridge * jnp.sum(w)
     d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0) + lam) + jnp.finfo(X.dtype).tiny ** 0.25
     Xs, Xws = X / d, Xw / d
     pen = lam / jnp.square(d)  # the penalty in scaled coordinates, (K,)
-    evals, evecs = jnp.linalg.eigh(A / (d[:, None] * d[None, :]) + jnp.diag(pen))
-    floor = jnp.finfo(X.dtype).eps * X.shape[1] * jnp.max(evals) + jnp.finfo(X.dtype).tiny
-    inv = 1.0 / jnp.maximum(evals, floor)
-    solve = lambda b: mm(evecs, inv * mm(evecs.T, b))  # noqa: E731
-    theta_s = solve(mm(Xws.T, y))
+    S = A / (d[:, None] * d[None, :]) + jnp.diag(pen)
+    floor = jnp.finfo(X.dtype).eps * X.shape[1] * jnp.max(jnp.diag(S)) + jnp.finfo(X.dtype).tiny
+    L_inv = lower_inverse(floored_cholesky(S, floor))
+    solve = lambda b: _mm(L_inv.T, _mm(L_inv, b))  # S^{-1} b = L^{-T} (L^{-1} b)
+    theta_s = solve(_mm(Xws.T, y))
     for _ in range(refine):
-        grad = mm(Xws.T, y - mm(Xs, theta_s)) - pen * theta_s
+        grad = _mm(Xws.T, y - _mm(Xs, theta_s)) - pen * theta_s
         theta_s = theta_s + solve(grad)
     return theta_s / d
 
