@@ -1,0 +1,235 @@
+"""Scripted "human" operators for the peg transfer: styles and the two hands' task scripts.
+
+A hand is a small finite-state machine written for one episode in JAX (vmapped by the caller).
+Each phase is a *move* (a minimum-jerk reach from the position held at the phase start to a
+target that may move, e.g. a block carried by the other hand, with a sideways bulge), a *grip*
+(the jaw opening driven to a goal over the style's grip time) or a *wait* (for an observed
+event, then the style's reaction delay).  The style sets the speed, the path curvature, the
+hesitation before a phase, the tremor, the reaction delay, the grip timing and the aiming
+error; every episode draws its own style around the operator's nominal one.
+
+The scripts follow the paper's task (Fig. 3c): the left hand picks the block up from the start
+peg and hands it over; the right hand receives it, carries it to the target peg and drops it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+MOVE, GRIP, WAIT = 0, 1, 2
+T_MIN = 0.4  # shortest reach [s]: a human does not jump
+
+
+@dataclasses.dataclass(frozen=True)
+class StyleConfig:
+    """An operator's nominal style; each episode scales every entry by ``exp(spread·N(0,1))``."""
+
+    speed: float = 0.06  # mean reach speed [m/s]
+    curvature: float = 0.15  # sideways bulge of a reach, fraction of its horizontal length
+    hesitation_prob: float = 0.2  # chance of a pause before a phase
+    hesitation_max: float = 0.6  # longest pause [s]
+    tremor: float = 1e-4  # tremor amplitude per axis [m]
+    tremor_freq: float = 9.0  # [Hz]
+    reaction: float = 0.35  # delay after an awaited event [s]
+    grip_time: float = 0.4  # closing / opening the jaws [s]
+    aim: float = 1e-3  # aiming error of a reach, std per axis [m]
+    spread: float = 0.15  # per-episode log-normal spread of all the above
+
+    def validate(self, path: str = "style") -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not value >= 0:
+                raise ValueError(f"{path}.{f.name}: must be >= 0, got {value}")
+        for name in ("speed", "grip_time", "tremor_freq"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{path}.{name}: must be > 0, got {getattr(self, name)}")
+        if self.hesitation_prob > 1:
+            raise ValueError(f"{path}.hesitation_prob: must be <= 1, got {self.hesitation_prob}")
+
+
+class Style(NamedTuple):
+    """One episode's drawn style (scalars; leaves get a leading axis when batched)."""
+
+    speed: jax.Array
+    curvature: jax.Array
+    hesitation_prob: jax.Array
+    hesitation_max: jax.Array
+    tremor: jax.Array
+    tremor_freq: jax.Array
+    reaction: jax.Array
+    grip_time: jax.Array
+    aim: jax.Array
+
+
+def draw_style(config: StyleConfig, key: jax.Array) -> Style:
+    """This episode's style: every nominal value times ``exp(spread · N(0, 1))``."""
+    names = Style._fields
+    noise = jnp.exp(config.spread * jax.random.normal(key, (len(names),)))
+    values = {n: getattr(config, n) * noise[i] for i, n in enumerate(names)}
+    values["hesitation_prob"] = jnp.minimum(values["hesitation_prob"], 1.0)
+    return Style(**values)
+
+
+class Obs(NamedTuple):
+    """What an operator (or the partner) sees at a control step."""
+
+    t: jax.Array  # time [s]
+    p_left: jax.Array  # (3,) left grasp point
+    p_right: jax.Array  # (3,) right grasp point
+    theta_left: jax.Array  # left jaw opening [rad]
+    theta_right: jax.Array
+    block: jax.Array  # (3,) block centre
+    block_vel: jax.Array  # (3,)
+    held_left: jax.Array  # bool: the left jaws hold the block
+    held_right: jax.Array
+    peg_target: jax.Array  # (2,) target peg on the board
+
+
+class Phase(NamedTuple):
+    kind: int  # MOVE, GRIP or WAIT
+    arg: Callable | float  # MOVE: target(obs, p0) -> (3,); WAIT: cond(obs) -> bool; GRIP: goal θ
+
+
+class HandState(NamedTuple):
+    phase: jax.Array  # int32 index into the script
+    t_phase: jax.Array  # time in the phase [s]
+    p0: jax.Array  # (3,) command at the phase start
+    theta0: jax.Array
+    command: jax.Array  # (4,) clean command [position, θ]
+    pause: jax.Array  # hesitation before this phase moves [s]
+    timer: jax.Array  # how long the awaited event has held [s]
+    aim: jax.Array  # (3,) aiming error of this phase
+    tremor_phase: jax.Array  # (3, 2) random phases of the two tremor components
+    key: jax.Array
+
+
+def min_jerk(tau):
+    """Minimum-jerk profile ``s(τ) = 10τ³ - 15τ⁴ + 6τ⁵`` on ``τ ∈ [0, 1]``."""
+    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+def _new_phase(style: Style, key: jax.Array):
+    k1, k2, k3 = jax.random.split(key, 3)
+    pause = jnp.where(jax.random.uniform(k1) < style.hesitation_prob,
+                      style.hesitation_max * jax.random.uniform(k2), 0.0)
+    return pause, style.aim * jax.random.normal(k3, (3,))
+
+
+def init_hand(position, theta, style: Style, key: jax.Array) -> HandState:
+    """A hand at rest at ``position: (3,)`` with opening ``theta``, about to start its script."""
+    k_tremor, k_phase, key = jax.random.split(key, 3)
+    pause, aim = _new_phase(style, k_phase)
+    position = jnp.asarray(position, jnp.float32)
+    theta = jnp.asarray(theta, jnp.float32)
+    return HandState(phase=jnp.int32(0), t_phase=jnp.float32(0.0), p0=position, theta0=theta,
+                     command=jnp.concatenate([position, theta[None]]), pause=pause,
+                     timer=jnp.float32(0.0), aim=aim,
+                     tremor_phase=jax.random.uniform(k_tremor, (3, 2), maxval=2 * jnp.pi), key=key)
+
+
+def _sideways(delta):
+    """Unit horizontal vector perpendicular to ``delta``'s horizontal part (0 if it has none)."""
+    perp = jnp.stack([-delta[1], delta[0], 0.0])
+    return perp / jnp.maximum(jnp.linalg.norm(perp), 1e-9), jnp.linalg.norm(delta[:2])
+
+
+def _branch(phase: Phase, state: HandState, obs: Obs, style: Style, dt: float):
+    """One phase's clean command and whether it is finished: ``(p (3,), θ, done, timer)``."""
+    moving = state.t_phase - state.pause
+    if phase.kind == MOVE:
+        target = phase.arg(obs, state.p0) + state.aim
+        delta = target - state.p0
+        duration = jnp.maximum(jnp.linalg.norm(delta) / style.speed, T_MIN)
+        s = min_jerk(jnp.clip(moving / duration, 0.0, 1.0))
+        side, length = _sideways(delta)
+        p = state.p0 + delta * s + style.curvature * length * jnp.sin(jnp.pi * s) * side
+        return p, state.theta0, moving >= duration, state.timer
+    if phase.kind == GRIP:
+        s = min_jerk(jnp.clip(moving / style.grip_time, 0.0, 1.0))
+        theta = state.theta0 + (phase.arg - state.theta0) * s
+        return state.p0, theta, moving >= style.grip_time, state.timer
+    timer = jnp.where(phase.arg(obs), state.timer + dt, 0.0)
+    return state.p0, state.theta0, timer >= style.reaction, timer
+
+
+def step_hand(script: tuple[Phase, ...], state: HandState, obs: Obs, style: Style, dt: float):
+    """Advance a hand by one control step: ``(command (4,) with tremor, new state)``."""
+    outs = [_branch(ph, state, obs, style, dt) for ph in script]
+    pick = lambda i: jax.tree.map(lambda *a: jnp.stack(a)[state.phase], *[o[i] for o in outs])
+    p, theta, done, timer = pick(0), pick(1), pick(2), pick(3)
+    last = len(script) - 1
+    advance = done & (state.phase < last)
+    k_phase, key = jax.random.split(state.key)
+    pause, aim = _new_phase(style, k_phase)
+    state = HandState(
+        phase=jnp.where(advance, state.phase + 1, state.phase),
+        t_phase=jnp.where(advance, 0.0, state.t_phase + dt),
+        p0=jnp.where(advance, p, state.p0), theta0=jnp.where(advance, theta, state.theta0),
+        command=jnp.concatenate([p, theta[None]]),
+        pause=jnp.where(advance, pause, state.pause),
+        timer=jnp.where(advance, 0.0, timer), aim=jnp.where(advance, aim, state.aim),
+        tremor_phase=state.tremor_phase, key=key)
+    w = 2 * jnp.pi * style.tremor_freq * obs.t
+    # two incommensurate components: physiological tremor is narrow-band, not a pure tone
+    tremor = style.tremor * (jnp.sin(w + state.tremor_phase[:, 0])
+                             + 0.5 * jnp.sin(1.7 * w + state.tremor_phase[:, 1]))
+    return jnp.concatenate([p + tremor, theta[None]]), state
+
+
+class TaskGeometry(NamedTuple):
+    """Heights and offsets the scripts aim for, from the scene (static Python floats)."""
+
+    hold_left: tuple  # block centre relative to the left grasp point while held
+    hold_right: tuple
+    rest_z: float  # block centre resting on the board
+    lift_z: float  # block centre while carried over the pegs
+    drop_z: float  # block centre when the right hand lets go over the target peg
+    theta_open: float
+    theta_closed: float
+    home_left: tuple
+    handover: tuple  # nominal block centre at the hand-over (the episode adds its jitter)
+
+
+def left_script(g: TaskGeometry, handover) -> tuple[Phase, ...]:
+    """Pick up from the start peg, lift, carry to the hand-over point, wait, let go, retreat."""
+    off = jnp.asarray(g.hold_left)
+    up = jnp.array([0.0, 0.0, 0.03])
+    return (
+        Phase(WAIT, lambda o: o.t >= 0.0),
+        Phase(MOVE, lambda o, p0: o.block - off + up),
+        Phase(MOVE, lambda o, p0: o.block - off),
+        Phase(GRIP, g.theta_closed),
+        Phase(MOVE, lambda o, p0: jnp.stack([p0[0], p0[1], g.lift_z - off[2]])),
+        Phase(MOVE, lambda o, p0: handover - off),
+        Phase(WAIT, lambda o: o.held_right),
+        Phase(GRIP, g.theta_open),
+        Phase(MOVE, lambda o, p0: jnp.asarray(g.home_left)),
+        Phase(WAIT, lambda o: jnp.bool_(False)),
+    )
+
+
+def right_script(g: TaskGeometry) -> tuple[Phase, ...]:
+    """Wait for the lift, reach beside the block, wait for it to settle, grasp, wait for the
+    left to let go, carry over the target peg, lower, let go, retreat upwards."""
+    off = jnp.asarray(g.hold_right)
+    aside = jnp.array([0.02, 0.0, 0.0])
+    up = jnp.array([0.0, 0.0, 0.04])
+    over_target = lambda o, z: jnp.stack([o.peg_target[0], o.peg_target[1], z]) - off
+    return (
+        Phase(WAIT, lambda o: o.block[2] > g.rest_z + 0.03),
+        Phase(MOVE, lambda o, p0: o.block - off + aside),
+        Phase(WAIT, lambda o: jnp.linalg.norm(o.block_vel) < 0.02),
+        Phase(MOVE, lambda o, p0: o.block - off),
+        Phase(GRIP, g.theta_closed),
+        Phase(WAIT, lambda o: ~o.held_left),
+        Phase(MOVE, lambda o, p0: over_target(o, g.lift_z)),
+        Phase(MOVE, lambda o, p0: over_target(o, g.drop_z)),
+        Phase(GRIP, g.theta_open),
+        Phase(MOVE, lambda o, p0: p0 + up),
+        Phase(WAIT, lambda o: jnp.bool_(False)),
+    )
