@@ -46,14 +46,20 @@ def firing_interval(p: dict, z: np.ndarray):
     return lo.prod(-1), hi.prod(-1)
 
 
-def rule_outputs(p: dict, z: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Consequents of all rules ``(N, R, m)`` in output units / y_scale."""
+def consequent_features(p: dict, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Regressors ``poly(z_std) ⊗ u_std``, ``(N, P*q)``, in the layout of the rule coefficients."""
     zs = (z - p["z_mean"]) / p["z_scale"]
     us = u / p["u_scale"]
     e = monomial_exponents(z.shape[1], p["degree"])
     phi = np.prod(zs[:, None, :] ** e[None], axis=-1)  # (N, P)
-    feats = (phi[:, :, None] * us[:, None, :]).reshape(z.shape[0], -1)
-    return np.einsum("rmk,nk->nrm", p["theta"], feats)
+    return (phi[:, :, None] * us[:, None, :]).reshape(z.shape[0], -1)
+
+
+def rule_outputs(p: dict, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Consequents of all rules ``(N, R, m)`` in output units / y_scale."""
+    r, m, k = p["theta"].shape
+    # one BLAS matmul (an einsum over three indices would not call BLAS: a slow, unfair reference)
+    return (consequent_features(p, z, u) @ p["theta"].reshape(r * m, k).T).reshape(-1, r, m)
 
 
 def predict_b_weighted(p: dict, z: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -1,0 +1,79 @@
+"""Speed benchmarks of fuzzyjax against a NumPy and a pyit2fls reference, in one run.
+
+    python -m benchmarks [--size tiny|small|full] [--only inference,km,lstsq,epoch,sweep,sim]
+                         [--out results/bench/<backend>.csv]
+
+Prints one table row per workload and size as it finishes (progress on stderr) and writes all
+rows to CSV (columns: :data:`benchmarks.table.COLUMNS`). What each workload measures:
+:mod:`benchmarks.workloads`, :mod:`benchmarks.end_to_end`; how: :mod:`benchmarks.measure`.
+``tiny`` is the CI smoke size (seconds), ``small`` minutes on a laptop CPU, ``full`` the sizes of
+issue 6 (N up to 10^7, 100× the paper's data set, the whole few-shot sweep, 16384 simulated trials;
+sizes that do not fit in memory become rows with a note).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+WORKLOADS = ("inference", "km", "lstsq", "epoch", "sweep", "sim")
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--size", choices=("tiny", "small", "full"), default="small")
+    parser.add_argument("--only", default=",".join(WORKLOADS),
+                        help=f"comma-separated subset of {','.join(WORKLOADS)} (default: all)")
+    parser.add_argument("--out", help="CSV path (default: results/bench/<backend>_<size>.csv)")
+    args = parser.parse_args(argv)
+    args.only = [w.strip() for w in args.only.split(",") if w.strip()]
+    unknown = sorted(set(args.only) - set(WORKLOADS))
+    if unknown:
+        parser.error(f"--only: unknown workload(s) {', '.join(unknown)}; allowed: {', '.join(WORKLOADS)}")
+    return args
+
+
+def header(size: str) -> str:
+    import jax
+    import numpy as np
+
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    return (f"fuzzyjax benchmarks, size {size}: jax {jax.__version__}, numpy {np.__version__}, python "
+            f"{platform.python_version()}; backend {jax.default_backend()}, devices {jax.devices()}; "
+            f"{os.cpu_count()} CPU cores, load average (1/5/15 min) {load}")
+
+
+def main(argv=None) -> list[dict]:
+    """Run the selected workloads, print the table, write the CSV; returns the rows."""
+    args = parse_args(argv)
+    import jax
+
+    from benchmarks import end_to_end, table, workloads
+
+    size = workloads.SIZES[args.size]
+    run = {"inference": workloads.inference, "km": workloads.km, "lstsq": workloads.lstsq_init,
+           "epoch": workloads.epoch, "sweep": end_to_end.sweep, "sim": end_to_end.sim}
+    out = args.out or f"results/bench/{jax.default_backend()}_{args.size}.csv"
+    print(header(args.size), flush=True)
+    print(table.header_line(), flush=True)
+    rows = []
+    for name in WORKLOADS:
+        if name not in args.only:
+            continue
+        tic = time.perf_counter()
+        print(f"[{name}] running ...", file=sys.stderr, flush=True)
+        for row in run[name](size):
+            rows.append(row)
+            print(table.format_row(row), flush=True)
+            table.write_csv(out, rows)  # after every row: a long run that dies keeps what it measured
+        print(f"[{name}] done in {time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
+    print(f"wrote {out} ({len(rows)} rows); load average at the end "
+          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+    return rows
+
+
+if __name__ == "__main__":
+    main()

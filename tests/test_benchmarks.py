@@ -1,0 +1,67 @@
+"""``python -m benchmarks`` runs end to end at the tiny size and writes the table (no timing checks)."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import numpy_reference as ref
+from benchmarks import problems
+from benchmarks.table import COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_entry_point_tiny_writes_every_workload(tmp_path):
+    out = tmp_path / "bench.csv"
+    # a subprocess: the benchmark must work as users start it (own JAX runtime, one CPU device)
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--size", "tiny", "--out", str(out)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300, check=False,
+                          env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "load average" in proc.stdout and "wall_s" in proc.stdout
+    with open(out) as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+    assert tuple(reader.fieldnames) == COLUMNS
+    kinds = {(r["workload"], r["variant"]) for r in rows}
+    assert {("inference", "b_weighted"), ("km", "type_reduction"), ("km", "model"), ("lstsq", "local"),
+            ("lstsq", "global"), ("sweep", "lkv"), ("sweep", "it2pfmbl"), ("sweep", "all models")} <= kinds
+    assert {r["workload"] for r in rows} == {"inference", "km", "lstsq", "epoch", "sweep", "sim"}
+    for r in rows:
+        assert r["backend"] == "cpu" and not r["note"].startswith("skipped")
+        assert float(r["wall_s"]) > 0 and float(r["throughput"]) > 0 and float(r["compile_s"]) >= 0
+    # JAX (float32) computes the same model as the float64 references
+    assert all(float(r["max_err"]) < 1e-4 for r in rows if r["max_err"])
+
+
+def test_only_rejects_unknown_workload():
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "inference,nope"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert proc.returncode == 2 and "nope" in proc.stderr
+
+
+def test_pyit2fls_tsk_agrees_with_fuzzyjax_km(x64):
+    """pyit2fls' IT2 TSK with KM type reduction, built from the same memberships, rules and
+    consequents, gives fuzzyjax's ``type_reduction="km"`` output and KM interval (float64)."""
+    pytest.importorskip("pyit2fls")
+    import dataclasses
+
+    import fuzzyjax
+    from benchmarks import pyit2fls_reference as pyref
+    from fuzzyjax.model import karnik_mendel
+
+    z, u, _ = problems.spring_damper(300)
+    z, u = np.asarray(z, np.float64), np.asarray(u, np.float64)
+    params = dataclasses.replace(problems.random_params(z, u, 5, 2), type_reduction="km")
+    p = ref.params_to_numpy(params)
+    got = pyref.tsk_predict(pyref.tsk_system(p), pyref.tsk_inputs(p, z[:40], u[:40]))
+    want = np.asarray(fuzzyjax.predict(params, z[:40], u[:40]))
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+
+    lo, hi, y = (a.astype(np.float64) for a in problems.random_intervals(200, 7))
+    y_l, y_r = karnik_mendel(lo, hi, y)
+    np.testing.assert_allclose(pyref.km_intervals(lo, hi, y), np.stack([y_l, y_r], 1), rtol=1e-12, atol=1e-12)
