@@ -1,10 +1,14 @@
 """Scripted "human" operators for the peg transfer: styles and the two hands' task scripts.
 
 A hand is a small finite-state machine written for one episode in JAX (vmapped by the caller).
-Each phase is a *move* (a minimum-jerk reach from the position held at the phase start to a
-target that may move, e.g. a block carried by the other hand, with a sideways bulge), a *grip*
-(the jaw opening driven to a goal over the style's grip time) or a *wait* (for an observed
-event, then the style's reaction delay).  The style sets the speed, the path curvature, the
+Each phase is a *move*, a *grip* (the jaw opening driven to a goal along a minimum-jerk profile
+over the style's grip time) or a *wait* (for an observed event, then the style's reaction
+delay).  A move is a feedback reach toward a target that may move (a block carried by the
+other hand), after the crossover model of the human operator (McRuer & Jex 1967): the desired
+velocity points at the target, saturates at the style's speed and falls off within
+``SLOW_RADIUS`` of it, turned sideways by the style's curvature (a spiral that still converges,
+the turn vanishing at the target), and the hand follows it through a first-order
+neuromuscular lag ``LAG``.  It ends within ``ARRIVED`` of the target.  The style sets the speed, the path curvature, the
 hesitation before a phase, the tremor, the reaction delay, the grip timing and the aiming
 error; every episode draws its own style around the operator's nominal one.
 
@@ -22,7 +26,9 @@ import jax
 import jax.numpy as jnp
 
 MOVE, GRIP, WAIT = 0, 1, 2
-T_MIN = 0.4  # shortest reach [s]: a human does not jump
+SLOW_RADIUS = 0.012  # a reach slows down within this distance of its target [m]
+ARRIVED = 0.0015  # a reach ends this close to its target [m]
+LAG = 0.15  # neuromuscular time constant of the velocity [s]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,7 +36,7 @@ class StyleConfig:
     """An operator's nominal style; each episode scales every entry by ``exp(spread·N(0,1))``."""
 
     speed: float = 0.06  # mean reach speed [m/s]
-    curvature: float = 0.15  # sideways bulge of a reach, fraction of its horizontal length
+    curvature: float = 0.15  # sideways turn of a reach's direction, fraction of 90°
     hesitation_prob: float = 0.2  # chance of a pause before a phase
     hesitation_max: float = 0.6  # longest pause [s]
     tremor: float = 1e-4  # tremor amplitude per axis [m]
@@ -101,6 +107,7 @@ class HandState(NamedTuple):
     p0: jax.Array  # (3,) command at the phase start
     theta0: jax.Array
     command: jax.Array  # (4,) clean command [position, θ]
+    velocity: jax.Array  # (3,) clean command velocity
     pause: jax.Array  # hesitation before this phase moves [s]
     timer: jax.Array  # how long the awaited event has held [s]
     aim: jax.Array  # (3,) aiming error of this phase
@@ -127,41 +134,46 @@ def init_hand(position, theta, style: Style, key: jax.Array) -> HandState:
     position = jnp.asarray(position, jnp.float32)
     theta = jnp.asarray(theta, jnp.float32)
     return HandState(phase=jnp.int32(0), t_phase=jnp.float32(0.0), p0=position, theta0=theta,
-                     command=jnp.concatenate([position, theta[None]]), pause=pause,
+                     command=jnp.concatenate([position, theta[None]]), velocity=jnp.zeros(3),
+                     pause=pause,
                      timer=jnp.float32(0.0), aim=aim,
                      tremor_phase=jax.random.uniform(k_tremor, (3, 2), maxval=2 * jnp.pi), key=key)
 
 
-def _sideways(delta):
-    """Unit horizontal vector perpendicular to ``delta``'s horizontal part (0 if it has none)."""
-    perp = jnp.stack([-delta[1], delta[0], 0.0])
-    return perp / jnp.maximum(jnp.linalg.norm(perp), 1e-9), jnp.linalg.norm(delta[:2])
+def _turn(direction, angle):
+    """``direction (3,)`` turned by ``angle`` about the vertical axis."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return jnp.stack([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1],
+                      direction[2]])
 
 
 def _branch(phase: Phase, state: HandState, obs: Obs, style: Style, dt: float):
-    """One phase's clean command and whether it is finished: ``(p (3,), θ, done, timer)``."""
+    """One phase's clean command, velocity and whether it is finished:
+    ``(p (3,), v (3,), θ, done, timer)``."""
     moving = state.t_phase - state.pause
+    p = state.command[:3]
     if phase.kind == MOVE:
-        target = phase.arg(obs, state.p0) + state.aim
-        delta = target - state.p0
-        duration = jnp.maximum(jnp.linalg.norm(delta) / style.speed, T_MIN)
-        s = min_jerk(jnp.clip(moving / duration, 0.0, 1.0))
-        side, length = _sideways(delta)
-        p = state.p0 + delta * s + style.curvature * length * jnp.sin(jnp.pi * s) * side
-        return p, state.theta0, moving >= duration, state.timer
+        delta = phase.arg(obs, state.p0) + state.aim - p
+        dist = jnp.linalg.norm(delta)
+        ramp = jnp.tanh(dist / SLOW_RADIUS)
+        heading = _turn(delta / jnp.maximum(dist, 1e-9), style.curvature * (jnp.pi / 2) * ramp)
+        wanted = jnp.where(moving >= 0, style.speed * ramp * heading, 0.0)
+        v = state.velocity + (1.0 - jnp.exp(-dt / LAG)) * (wanted - state.velocity)
+        return p + v * dt, v, state.theta0, (dist < ARRIVED) & (moving >= 0), state.timer
+    still = jnp.zeros(3)
     if phase.kind == GRIP:
         s = min_jerk(jnp.clip(moving / style.grip_time, 0.0, 1.0))
         theta = state.theta0 + (phase.arg - state.theta0) * s
-        return state.p0, theta, moving >= style.grip_time, state.timer
+        return p, still, theta, moving >= style.grip_time, state.timer
     timer = jnp.where(phase.arg(obs), state.timer + dt, 0.0)
-    return state.p0, state.theta0, timer >= style.reaction, timer
+    return p, still, state.theta0, timer >= style.reaction, timer
 
 
 def step_hand(script: tuple[Phase, ...], state: HandState, obs: Obs, style: Style, dt: float):
     """Advance a hand by one control step: ``(command (4,) with tremor, new state)``."""
     outs = [_branch(ph, state, obs, style, dt) for ph in script]
     pick = lambda i: jax.tree.map(lambda *a: jnp.stack(a)[state.phase], *[o[i] for o in outs])
-    p, theta, done, timer = pick(0), pick(1), pick(2), pick(3)
+    p, v, theta, done, timer = pick(0), pick(1), pick(2), pick(3), pick(4)
     last = len(script) - 1
     advance = done & (state.phase < last)
     k_phase, key = jax.random.split(state.key)
@@ -170,7 +182,7 @@ def step_hand(script: tuple[Phase, ...], state: HandState, obs: Obs, style: Styl
         phase=jnp.where(advance, state.phase + 1, state.phase),
         t_phase=jnp.where(advance, 0.0, state.t_phase + dt),
         p0=jnp.where(advance, p, state.p0), theta0=jnp.where(advance, theta, state.theta0),
-        command=jnp.concatenate([p, theta[None]]),
+        command=jnp.concatenate([p, theta[None]]), velocity=v,
         pause=jnp.where(advance, pause, state.pause),
         timer=jnp.where(advance, 0.0, timer), aim=jnp.where(advance, aim, state.aim),
         tremor_phase=state.tremor_phase, key=key)
@@ -214,16 +226,13 @@ def left_script(g: TaskGeometry, handover) -> tuple[Phase, ...]:
 
 
 def right_script(g: TaskGeometry) -> tuple[Phase, ...]:
-    """Wait for the lift, reach beside the block, wait for it to settle, grasp, wait for the
-    left to let go, carry over the target peg, lower, let go, retreat upwards."""
+    """Wait for the lift, reach for the block (following it while it is carried), grasp, wait
+    for the left to let go, carry over the target peg, lower, let go, retreat upwards."""
     off = jnp.asarray(g.hold_right)
-    aside = jnp.array([0.02, 0.0, 0.0])
     up = jnp.array([0.0, 0.0, 0.04])
     over_target = lambda o, z: jnp.stack([o.peg_target[0], o.peg_target[1], z]) - off
     return (
         Phase(WAIT, lambda o: o.block[2] > g.rest_z + 0.03),
-        Phase(MOVE, lambda o, p0: o.block - off + aside),
-        Phase(WAIT, lambda o: jnp.linalg.norm(o.block_vel) < 0.02),
         Phase(MOVE, lambda o, p0: o.block - off),
         Phase(GRIP, g.theta_closed),
         Phase(WAIT, lambda o: ~o.held_left),

@@ -31,6 +31,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 
 from fuzzyjax.sim.operators import (
     Obs,
@@ -282,3 +283,32 @@ def make_rollout(scene: Scene, right: Controller) -> Callable:
         return record
 
     return rollout
+
+
+class Outcome(NamedTuple):
+    """Per episode: ``success`` (bool) and ``completion_s`` (NaN when not completed)."""
+
+    success: np.ndarray
+    completion_s: np.ndarray
+
+
+def placed(record: Record, peg_target, scene: Scene) -> np.ndarray:
+    """``(E, T)`` bool: the block rests on the board around the target peg, held by no hand."""
+    block = np.asarray(record.block)
+    off = np.linalg.norm(block[..., :2] - np.asarray(peg_target)[:, None], axis=-1)
+    resting = block[..., 2] < scene.geometry.rest_z + 0.0015
+    free = ~(np.asarray(record.held_left) | np.asarray(record.held_right))
+    return (off < scene.place_tolerance) & resting & free
+
+
+def task_outcome(record: Record, peg_target, scene: Scene) -> Outcome:
+    """Success: the block is placed (``placed``) at the end of the episode; completion time:
+    the first step from which it stays placed to the end."""
+    ok = placed(record, peg_target, scene)
+    success = ok[:, -1]
+    # last step that was not placed, +1: from there on it stays placed
+    t = ok.shape[1]
+    last_bad = t - 1 - np.argmax(~ok[:, ::-1], axis=1)
+    first = np.where(ok.all(axis=1), 0, last_bad + 1)
+    completion = np.where(success, first * scene.config.control_dt, np.nan)
+    return Outcome(success=success, completion_s=completion)

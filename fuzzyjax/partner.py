@@ -1,0 +1,303 @@
+"""The Robotic Partner (RP): IT2 PFMBL models of the right hand learned from human–human
+demonstrations of the peg transfer, and the closed loop with an unseen operator.
+
+Data form (a documented variant of the paper's ``[x(k), v(k), y(k)]``).  What the partner can
+observe at step ``k`` is its goal-relative state
+
+    x(k) = [e_B, e_T, θ_L, θ_R]   (8,)
+    e_B = (block − hold offset) − p_R     where its grasp point must go to hold the block
+    e_T = (target peg, drop height) − block   where the block must go
+    θ_L, θ_R                              the operator's and its own jaw opening
+
+``h_mt`` outputs the right hand's command velocity as the demonstrator produced it,
+``y = v_R(k) = (c_R(k) − c_R(k−1)) / ΔT`` (3,), low-pass filtered (a moving average over
+``smooth_s``, which removes the 8–12 Hz tremor the demonstrators add); ``h_ga`` outputs the
+jaw opening the demonstrator commands ``grip_lookahead_s`` later, ``y = θ_R(k + h)``, from ``x``
+without ``θ_R`` (7,): anticipation, because the demonstrator closes or opens the jaws only
+after it has arrived, and a model of the present opening at the arrival state averages the
+many arriving samples (still closed) with the few of the act itself.  The premise is ``z = x``
+and the signal vector ``u = [x, 1]``, so every rule is ``y = K_l(z)·x + f_l(z)`` with polynomial
+``K_l, f_l``: the paper's consequent without the ``M·a`` and ``C·v`` terms.  The partner's own
+next velocity is what it must produce, so it cannot sit in the premise, and a cloned policy
+that sees its own velocity (or, for the jaws, its own opening) learns ``y(k) ≈ y(k−1)`` and
+never starts (causal confusion).  The partner integrates the velocity into its position
+command (speed limit ``max_speed``, clipped to the workspace) and closes or opens its jaws when
+the predicted opening crosses the midpoint (a binary gripper decision from ``h_ga``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .baselines import model_spec
+from .config import FitConfig
+from .fit import fit
+from .model import Params, predict_one
+from .sim.operators import Obs, StyleConfig, draw_style
+from .sim.peg_transfer import (
+    Controller,
+    Episode,
+    Record,
+    Scene,
+    SceneConfig,
+    draw_episodes,
+    make_rollout,
+    scripted_right,
+)
+
+N_FEATURES = 8
+GRIP_FEATURES = 7  # x without the partner's own opening
+WORKSPACE = ((-0.15, -0.1, 0.015), (0.2, 0.1, 0.15))  # the right gripper's reach [m]
+PARTNER_MODELS = ("it2pfmbl", "pfmb", "ts")
+
+
+@dataclasses.dataclass(frozen=True)
+class OperatorsConfig:
+    """Demonstrators A and B (both hands) and the unseen test operator C."""
+
+    a: StyleConfig = StyleConfig(speed=0.04, curvature=0.15, hesitation_prob=0.2, hesitation_max=0.6,
+                                 tremor=1e-4, reaction=0.5, grip_time=0.5, aim=1e-3)
+    b: StyleConfig = StyleConfig(speed=0.03, curvature=-0.1, hesitation_prob=0.1, hesitation_max=0.4,
+                                 tremor=6e-5, reaction=0.7, grip_time=0.7, aim=7e-4)
+    c: StyleConfig = StyleConfig(speed=0.05, curvature=0.25, hesitation_prob=0.35, hesitation_max=1.0,
+                                 tremor=1.5e-4, tremor_freq=10.0, reaction=0.35, grip_time=0.4, aim=1.5e-3)
+
+    def validate(self, path: str = "operators") -> None:
+        for name in ("a", "b", "c"):
+            getattr(self, name).validate(f"{path}.{name}")
+
+
+@dataclasses.dataclass(frozen=True)
+class PartnerConfig:
+    """The whole experiment (``configs/partner.yaml``)."""
+
+    scene: SceneConfig = SceneConfig()
+    operators: OperatorsConfig = OperatorsConfig()
+    demos_per_operator: int = 30  # human–human demonstrations each by A and B
+    holdout_fraction: float = 0.2  # demonstrations kept out of the fit (trajectory error)
+    episodes: int = 100  # closed-loop test episodes with operator C
+    chunk_size: int = 100  # episodes per compiled call
+    max_speed: float = 0.08  # the partner robot's speed limit [m/s]
+    smooth_s: float = 0.2  # moving-average window of the demonstrated velocities [s]
+    grip_lookahead_s: float = 0.3  # h_ga learns the opening commanded this much later [s]
+    models: tuple[str, ...] = PARTNER_MODELS  # the partner's models: IT2 first, then baselines
+    fit: FitConfig = FitConfig()
+    seed: int = 0
+    record_episodes: int = 3  # episodes written to the Rerun recording
+    output: str = "results/partner"
+
+    def validate(self, path: str = "") -> None:
+        p = f"{path}." if path else ""
+        self.scene.validate(f"{p}scene")
+        self.operators.validate(f"{p}operators")
+        self.fit.validate(f"{p}fit")
+        checks = [
+            (self.demos_per_operator >= 2, "demos_per_operator", "must be >= 2"),
+            (0 < self.holdout_fraction < 1, "holdout_fraction", "must be in (0, 1)"),
+            (self.episodes >= 1, "episodes", "must be >= 1"),
+            (self.chunk_size >= 1, "chunk_size", "must be >= 1"),
+            (self.max_speed > 0, "max_speed", "must be > 0"),
+            (self.smooth_s >= 0, "smooth_s", "must be >= 0"),
+            (self.grip_lookahead_s >= 0, "grip_lookahead_s", "must be >= 0"),
+            (len(self.models) >= 1 and all(m in PARTNER_MODELS for m in self.models), "models",
+             f"must be a non-empty list from {PARTNER_MODELS}"),
+            (self.record_episodes >= 0, "record_episodes", "must be >= 0"),
+        ]
+        for ok, name, msg in checks:
+            if not ok:
+                raise ValueError(f"{p}{name}: {msg}, got {getattr(self, name)!r}")
+
+
+def features(obs: Obs, scene: Scene) -> jax.Array:
+    """The partner's goal-relative observation ``x(k): (8,)`` (module docstring); the gripper
+    model uses the first 7 entries (``GRIP_FEATURES``)."""
+    g = scene.geometry
+    e_block = obs.block - jnp.asarray(g.hold_right) - obs.p_right
+    goal = jnp.stack([obs.peg_target[0], obs.peg_target[1], jnp.float32(g.drop_z)])
+    return jnp.concatenate([e_block, goal - obs.block, jnp.stack([obs.theta_left, obs.theta_right])])
+
+
+def signal(x: jax.Array) -> jax.Array:
+    """``u = [x, 1]`` for premises ``x: (..., 8)``."""
+    return jnp.concatenate([x, jnp.ones((*x.shape[:-1], 1), x.dtype)], axis=-1)
+
+
+class PartnerModels(NamedTuple):
+    """The two fitted models, ``motion`` (h_mt, 3 outputs) and ``gripper`` (h_ga, 1 output),
+    and the range ``lo, hi (8,)`` of the demonstrated ``x``: the partner clips what it observes
+    to that range, because polynomial consequents extrapolate without bound outside it."""
+
+    motion: Params
+    gripper: Params
+    lo: jax.Array
+    hi: jax.Array
+
+
+def act(models: PartnerModels, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The models on one observation ``x (8,)``: velocity ``(3,)`` and jaw opening ``()``."""
+    x = jnp.clip(x, models.lo, models.hi)
+    xg = x[:GRIP_FEATURES]
+    return predict_one(models.motion, x, signal(x)), predict_one(models.gripper, xg, signal(xg))[0]
+
+
+def partner_controller(scene: Scene, max_speed: float) -> Controller:
+    """The RP on the right hand; its per-episode ``arg`` is a :class:`PartnerModels`."""
+    c = scene.config
+    lo, hi = jnp.asarray(WORKSPACE[0]), jnp.asarray(WORKSPACE[1])
+    midpoint = 0.5 * (c.theta_open + c.theta_closed)
+
+    def init(models, key, home, theta):
+        return jnp.concatenate([home, jnp.reshape(theta, (1,))])
+
+    def step(models: PartnerModels, command, obs):
+        v, opening = act(models, features(obs, scene))
+        speed = jnp.linalg.norm(v)
+        v = v * jnp.minimum(1.0, max_speed / jnp.maximum(speed, 1e-9))
+        theta = jnp.where(opening > midpoint, c.theta_open, c.theta_closed)
+        position = jnp.clip(command[:3] + v * c.control_dt, lo, hi)
+        command = jnp.concatenate([position, theta[None]])
+        return command, command, jnp.int32(-1)
+
+    return Controller(init=init, step=step)
+
+
+# ------------------------------------------------------------------ running episodes
+
+
+def _batched(scene: Scene, controller: Controller, right_axis):
+    return jax.jit(jax.vmap(make_rollout(scene, controller), in_axes=(0, 0, right_axis, 0)))
+
+
+def run_episodes(runner, episodes: Episode, left_styles, right_arg, keys, chunk_size: int,
+                 label: str = "episodes", right_batched: bool = True) -> Record:
+    """Run ``runner`` (from :func:`episode_runner`) over all episodes in equal chunks (one
+    compilation; the last chunk padded with copies of its final episode).  NumPy ``Record``."""
+    n = keys.shape[0]
+    size = min(chunk_size, n)
+    parts = []
+    for c, lo in enumerate(range(0, n, size)):
+        idx = np.minimum(np.arange(lo, lo + size), n - 1)
+        take = lambda tree, idx=idx: jax.tree.map(lambda a: a[idx], tree)
+        tic = time.perf_counter()
+        arg = take(right_arg) if right_batched else right_arg
+        out = runner(take(episodes), take(left_styles), arg, keys[idx])
+        parts.append(jax.tree.map(lambda a, k=lo: np.asarray(a)[: n - k], out))
+        print(f"{label}: chunk {c + 1}/{-(-n // size)} ({min(size, n - lo)} episodes) "
+              f"{time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
+    return jax.tree.map(lambda *a: np.concatenate(a), *parts)
+
+
+def episode_runner(scene: Scene, kind: str, config: PartnerConfig):
+    """Jitted batch runner: ``kind`` "scripted" (the operator's own right hand, per-episode
+    style) or "partner" (the RP, one :class:`PartnerModels` shared by all episodes)."""
+    if kind == "scripted":
+        return _batched(scene, scripted_right(scene), 0)
+    if kind == "partner":
+        return _batched(scene, partner_controller(scene, config.max_speed), None)
+    raise ValueError(f"kind: must be 'scripted' or 'partner', got {kind!r}")
+
+
+def draw_setup(config: PartnerConfig, style: StyleConfig, key: jax.Array, n: int):
+    """``n`` episodes with their poses, the operator's per-episode styles for each hand, keys."""
+    k_ep, k_left, k_right, k_run = jax.random.split(key, 4)
+    episodes = draw_episodes(config.scene, k_ep, n)
+    draw = jax.vmap(lambda k: draw_style(style, k))
+    return episodes, draw(jax.random.split(k_left, n)), draw(jax.random.split(k_right, n)), \
+        jax.random.split(k_run, n)
+
+
+def demonstrations(config: PartnerConfig, scene: Scene, runner) -> tuple[Record, Episode, np.ndarray]:
+    """Human–human demonstrations by A then B: ``(records, episodes, operator index (E,))``."""
+    key = jax.random.key(config.seed)
+    recs, eps, who = [], [], []
+    for i, style in enumerate((config.operators.a, config.operators.b)):
+        episodes, left, right, keys = draw_setup(config, style, jax.random.fold_in(key, i),
+                                                 config.demos_per_operator)
+        recs.append(run_episodes(runner, episodes, left, right, keys, config.chunk_size,
+                                 label=f"demonstrations {'AB'[i]}"))
+        eps.append(jax.tree.map(np.asarray, episodes))
+        who.append(np.full(config.demos_per_operator, i))
+    cat = lambda parts: jax.tree.map(lambda *a: np.concatenate(a), *parts)
+    return cat(recs), cat(eps), np.concatenate(who)
+
+
+# ------------------------------------------------------------------ learning
+
+
+def observations(record: Record, episodes: Episode) -> Obs:
+    """Per-step observations ``(E, T, ...)`` rebuilt from records (block velocity not kept)."""
+    n, t = record.theta_left.shape
+    return Obs(t=np.zeros((n, t), np.float32), p_left=record.p_left, p_right=record.p_right,
+               theta_left=record.theta_left, theta_right=record.theta_right, block=record.block,
+               block_vel=np.zeros_like(record.block), held_left=record.held_left,
+               held_right=record.held_right,
+               peg_target=np.broadcast_to(episodes.peg_target[:, None], (n, t, 2)))
+
+
+def moving_average(a: np.ndarray, window: int, axis: int = 1) -> np.ndarray:
+    """Centred moving average over ``window`` samples along ``axis`` (edges: shorter windows)."""
+    if window <= 1:
+        return a
+    kernel = np.ones(window)
+    num = np.apply_along_axis(lambda r: np.convolve(r, kernel, "same"), axis, a)
+    den = np.convolve(np.ones(a.shape[axis]), kernel, "same")
+    shape = [1] * a.ndim
+    shape[axis] = -1
+    return num / den.reshape(shape)
+
+
+def demo_dataset(record: Record, episodes: Episode, scene: Scene, smooth_s: float, lookahead_s: float):
+    """``x (E, T, 8)``, the demonstrated velocities ``v (E, T, 3)`` (smoothed over
+    ``smooth_s``), jaw openings ``lookahead_s`` later ``θ (E, T)`` and a mask of the steps until
+    1 s after the right hand finished its script (the rest is idle)."""
+    obs = observations(record, episodes)
+    x = np.asarray(jax.vmap(jax.vmap(lambda o: features(o, scene)))(jax.tree.map(jnp.asarray, obs)))
+    dt = scene.config.control_dt
+    pos = record.command_right[..., :3]
+    start = np.broadcast_to(np.asarray(scene.home_right), (pos.shape[0], 1, 3))
+    v = moving_average((pos - np.concatenate([start, pos[:, :-1]], axis=1)) / dt, round(smooth_s / dt))
+    last_phase = record.phase_right.max(axis=1, keepdims=True)
+    finished = np.argmax(record.phase_right == last_phase, axis=1)
+    steps = np.arange(pos.shape[1])[None]
+    mask = steps <= (finished[:, None] + round(1.0 / dt))
+    h = round(lookahead_s / dt)
+    theta = record.command_right[..., 3]
+    theta = np.concatenate([theta[:, h:], np.repeat(theta[:, -1:], h, axis=1)], axis=1)
+    return x.astype(np.float32), v.astype(np.float32), theta.astype(np.float32), mask
+
+
+def split_demos(who: np.ndarray, holdout_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stratified by operator: ``(train, held-out)`` episode indices."""
+    rng = np.random.default_rng(seed)
+    train, test = [], []
+    for op in np.unique(who):
+        idx = rng.permutation(np.nonzero(who == op)[0])
+        k = max(1, round(holdout_fraction * len(idx)))
+        test.append(idx[:k])
+        train.append(idx[k:])
+    return np.sort(np.concatenate(train)), np.sort(np.concatenate(test))
+
+
+def fit_partner(x, v, theta, mask, name: str, config: FitConfig, seed: int) -> PartnerModels:
+    """Fit ``h_mt`` (on ``x``) and ``h_ga`` (on ``x[..., :GRIP_FEATURES]``) of model ``name`` on
+    the masked demonstration steps: ``x (E, T, 8)``, ``v (E, T, 3)``, ``theta (E, T)``."""
+    spec = model_spec(name, config)
+    z = x[mask]
+    zg = z[:, :GRIP_FEATURES]
+    motion = fit(z, v[mask], np.asarray(signal(jnp.asarray(z))), config=spec.config, key=seed)
+    gripper = fit(zg, theta[mask][:, None], np.asarray(signal(jnp.asarray(zg))), config=spec.config,
+                  key=seed + 1)
+    return PartnerModels(motion, gripper, jnp.asarray(z.min(axis=0)), jnp.asarray(z.max(axis=0)))
+
+
+def replay(models: PartnerModels, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The models on demonstrated observations ``x (E, T, 8)``: ``(v̂ (E, T, 3), θ̂ (E, T))``."""
+    v, theta = jax.jit(jax.vmap(jax.vmap(act, in_axes=(None, 0)), in_axes=(None, 0)))(models, jnp.asarray(x))
+    return np.asarray(v), np.asarray(theta)
