@@ -8,10 +8,11 @@ and the errors we want (the key path and the allowed values) take a few lines he
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import types
 import typing
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from .lstsq import LS_MODES
 from .membership import MEMBERSHIPS
@@ -158,7 +159,15 @@ def _check_models(models, batch_size, path: str) -> None:
     _check(len(models) > 0, f"{prefix}models", "must not be empty")
     for m in models:
         _check(m in MODEL_NAMES, f"{prefix}models", f"unknown model {m!r}; allowed: {MODEL_NAMES}")
-    _check(batch_size is None or batch_size >= 1, f"{prefix}batch_size", f"must be null or >= 1, got {batch_size}")
+    check_size(batch_size, f"{prefix}batch_size")
+
+
+def check_size(value, path: str, allow_none: bool = False) -> None:
+    """A sweep's batch size (or prediction chunk): ``"auto"`` (from the memory model,
+    :mod:`fuzzyjax.memory`) or an integer >= 1 (``None`` too where ``allow_none``)."""
+    ok = value == "auto" or (isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= 1)
+    none = ", None" if allow_none else ""
+    _check(ok or (allow_none and value is None), path, f"must be 'auto'{none} or an integer >= 1, got {value!r}")
 
 
 def _check_devices(devices, path: str) -> None:
@@ -175,7 +184,9 @@ class SweepConfig:
     fractions: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9)
     seeds: int = 10
     models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl")
-    batch_size: int | None = 10  # sweep points vmapped at once per device (memory bound)
+    # sweep points vmapped at once per device (the memory bound); "auto": the most that fit in
+    # the device's free memory by the memory model (fuzzyjax.memory)
+    batch_size: int | Literal["auto"] = "auto"
     devices: int | None = None  # devices the points are split over; None: all visible, 1: no sharding
     val_trials: float = 0.0  # fraction of training trials held out for early stopping; 0: sample split
     output: str = "results/fewshot"
@@ -225,7 +236,7 @@ class CompareConfig:
     fraction: float = 0.1
     seeds: int = 10
     models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl_ls", "it2pfmbl")
-    batch_size: int | None = 10
+    batch_size: int | Literal["auto"] = "auto"  # as SweepConfig.batch_size
     devices: int | None = None  # as SweepConfig.devices
     robustness: RobustnessConfig = RobustnessConfig()
     output: str = "results/compare"
@@ -254,7 +265,19 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
             _check(type(None) in args, path, "must not be null")
             return None
         inner = [a for a in args if a is not type(None)]
-        return _convert(inner[0], value, path)
+        if len(inner) == 1:
+            return _convert(inner[0], value, path)
+        for alt in inner:  # the first alternative that accepts the value (int | "auto")
+            try:
+                return _convert(alt, value, path)
+            except ValueError:
+                pass
+        names = [" or ".join(map(repr, typing.get_args(a))) if typing.get_origin(a) is typing.Literal else a.__name__
+                 for a in inner]
+        _check(False, path, f"must be {' or '.join(names)}, got {value!r}")
+    if origin is typing.Literal:
+        _check(value in typing.get_args(tp), path, f"must be one of {list(typing.get_args(tp))}, got {value!r}")
+        return value
     if origin is tuple:
         _check(isinstance(value, (list, tuple)), path, f"must be a list, got {type(value).__name__}")
         (item,) = {a for a in typing.get_args(tp) if a is not Ellipsis}

@@ -3,7 +3,9 @@
 
 Each sweep point is a full :func:`fuzzyjax.fit_rules` (FCM, robust LS, fine-tuning); the points
 run through ``jax.lax.map`` with ``batch_size`` points vmapped at a time, so memory is bounded
-while the whole sweep remains one jitted program (no Python loop of fits).
+while the whole sweep remains one jitted program (no Python loop of fits). ``batch_size="auto"``
+(the default) takes as many points as the device's free memory holds by the memory model of
+:mod:`fuzzyjax.memory`; predictions stream over chunks of ``chunk_size`` samples the same way.
 
 Sharding: the points are independent, so they are split over the devices of a 1-D
 :class:`jax.sharding.Mesh` (axis ``"points"``, :func:`point_mesh`); each device runs the same
@@ -16,14 +18,16 @@ count with copies of the last point and the padding is dropped from the results.
 from __future__ import annotations
 
 import functools
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import metrics
+from . import memory, metrics
 from .baselines import ModelSpec
+from .config import check_size
 from .fit import fit_rules, sample_centres
 from .model import Params, predict_one
 
@@ -118,13 +122,18 @@ def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size
     return _over_points(block, mesh, 3)(weights, val_weights, keys, z, y, u)
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "mesh"))
-def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, mesh) -> jax.Array:
+@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "chunk_size", "mesh"))
+def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, chunk_size, mesh) -> jax.Array:
     u = u[:, spec.columns((u.shape[1] - 1) // 3)]
 
+    def samples(p, z, u):
+        if chunk_size is None:  # all samples in one vmap
+            return jax.vmap(predict_one, in_axes=(None, 0, 0))(p, z, u)
+        # lax.map vmaps chunk_size samples per step (and the remainder in one more step)
+        return jax.lax.map(lambda zu: predict_one(p, *zu), (z, u), batch_size=chunk_size)
+
     def block(params, z, u):
-        one = lambda p: jax.vmap(predict_one, in_axes=(None, 0, 0))(p, z, u)  # noqa: E731
-        return jax.lax.map(one, params, batch_size=batch_size)
+        return jax.lax.map(lambda p: samples(p, z, u), params, batch_size=batch_size)
 
     return _over_points(block, mesh, 1)(params, z, u)
 
@@ -134,20 +143,64 @@ def _check_rules(spec: ModelSpec) -> None:
         raise ValueError("clustering.n_rules: a sweep needs a fixed rule count (set it in the config)")
 
 
-def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size: int | None = None,
+def _plan(spec: ModelSpec, mesh: Mesh | None, n_points: int, z, u, n_outputs: int, batch_size, chunk_size,
+          fit: bool) -> tuple[int | None, int | None]:
+    """The per-device ``lax.map`` batch over points and the sample chunk of the predictions.
+
+    ``"auto"`` sizes come from :mod:`fuzzyjax.memory`: the batch from the bytes of one fit point
+    (``fit``) or of one point's predictions, the chunk so that ``batch`` points' predictions fit
+    the same free memory (fit and prediction are separate programs); an explicit integer is used as it is (``batch_size=None``: ``lax.map``'s
+    one point at a time). A chunk that holds all samples is ``None``: one vmap, no streaming.
+    The chosen sizes are reported on stderr. ``z: (N, d)``, ``u: (N, 3n + 1)`` (shapes only)."""
+    check_size(batch_size, "sweep.batch_size", allow_none=True)
+    check_size(chunk_size, "chunk_size", allow_none=True)
+    n_samples = z.shape[0]
+    if "auto" not in (batch_size, chunk_size):
+        return batch_size, None if chunk_size is None or chunk_size >= n_samples else chunk_size
+    cfg = spec.config
+    dims = {"n_rules": cfg.clustering.n_rules, "n_premise": z.shape[1], "n_signal": len(spec.columns((u.shape[1] - 1) // 3)),
+            "n_outputs": n_outputs, "degree": cfg.model.degree, "itemsize": jnp.dtype(z.dtype).itemsize}
+    robust = cfg.lstsq.huber_delta is not None and cfg.lstsq.irls_iters > 0
+    device = jax.local_devices()[0] if mesh is None else next(
+        d for d in mesh.devices.flat if d.process_index == jax.process_index())
+    local = 1 if mesh is None else sum(d.process_index == jax.process_index() for d in mesh.devices.flat)
+    free = memory.free_bytes(device, sharing=local)
+    per_device = -(-n_points // (1 if mesh is None else mesh.size))
+    sample = memory.predict_sample_bytes(**dims)
+    point = (memory.fit_point_bytes(n_samples, **dims, ls_mode=cfg.lstsq.mode, robust=robust) if fit
+             else n_samples * sample)
+    note = []
+    if batch_size == "auto":
+        batch_size = memory.batch_size(point, per_device, free)
+        note.append(f"batch_size auto = {batch_size} of {per_device} points per device "
+                    f"({point / 2**20:.1f} MiB a point)")
+    if chunk_size == "auto":
+        chunk_size = memory.chunk_size(sample, n_samples, batch_size or 1, free)
+        if chunk_size < n_samples:
+            note.append(f"predictions in chunks of {chunk_size} of {n_samples} samples")
+    if note:
+        print(f"sweep: {spec.name}: {'; '.join(note)} ({free / 2**30:.1f} GiB to plan with on "
+              f"{device.platform}, fuzzyjax.memory)", file=sys.stderr, flush=True)
+    return batch_size, None if chunk_size is None or chunk_size >= n_samples else chunk_size
+
+
+def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size="auto",
              devices: int | None = None) -> Params:
     """Fit ``spec`` once per row of ``weights, val_weights: (P, N)`` (training and early-stopping
     samples; an all-zero validation row falls back to a random sample split) with ``keys: (P,)``;
-    ``u`` is the full dynamics signal (the spec selects its columns). Returns stacked :class:`Params` (leading
-    axis ``P``). ``spec.config.clustering.n_rules`` must be set (the rule count is static).
+    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, 3n + 1)`` the full dynamics signal (the spec selects
+    its columns). Returns stacked :class:`Params` (leading axis ``P``).
+    ``spec.config.clustering.n_rules`` must be set (the rule count is static).
 
     ``devices`` (``None``: all visible, 1: no sharding; see :func:`point_mesh`) split the points
-    over a mesh; ``batch_size`` points are vmapped at a time on each device. The result is
-    sharded along ``P`` when ``P`` divides evenly (else the padding is cut off and the layout
+    over a mesh; ``batch_size`` points are vmapped at a time on each device (``"auto"``: as many
+    as the memory model of :mod:`fuzzyjax.memory` fits in the device's free memory). The result
+    is sharded along ``P`` when ``P`` divides evenly (else the padding is cut off and the layout
     is left to JAX)."""
     _check_rules(spec)
     mesh = point_mesh(devices)
     n = weights.shape[0]
+    batch_size, _ = _plan(spec, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
     idx = _pad_index(n, mesh)
     sharded = [_place(a[idx], mesh, PartitionSpec(POINTS)) for a in (weights, val_weights, keys)]
     data = [_place(a, mesh, PartitionSpec()) for a in (z, y, u)]
@@ -155,18 +208,21 @@ def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size: i
     return params if len(idx) == n else jax.tree.map(lambda a: a[:n], params)
 
 
-def predict_many(spec: ModelSpec, params: Params, z, u, batch_size: int | None = None,
-                 devices: int | None = None) -> jax.Array:
-    """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z, u``,
-    split over ``devices`` as :func:`fit_many`."""
+def predict_many(spec: ModelSpec, params: Params, z, u, batch_size="auto", devices: int | None = None,
+                 chunk_size="auto") -> jax.Array:
+    """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z: (N, d)``,
+    ``u: (N, 3n + 1)``, split over ``devices`` as :func:`fit_many`. Each point's samples are
+    predicted ``chunk_size`` at a time (``"auto"``: from the memory model; ``None``: all at
+    once), which bounds the memory of many samples; the numbers do not depend on it."""
     mesh = point_mesh(devices)
     n = jax.tree.leaves(params)[0].shape[0]
+    batch_size, chunk_size = _plan(spec, mesh, n, z, u, params.n_outputs, batch_size, chunk_size, fit=False)
     idx = _pad_index(n, mesh)
     if len(idx) != n:
         params = jax.tree.map(lambda a: a[idx], params)
     params = jax.tree.map(lambda a: _place(a, mesh, PartitionSpec(POINTS)), params)
     z, u = (_place(a, mesh, PartitionSpec()) for a in (z, u))
-    pred = _predict_points(spec, params, z, u, batch_size=batch_size, mesh=mesh)
+    pred = _predict_points(spec, params, z, u, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
     return pred if len(idx) == n else pred[:n]
 
 
@@ -189,7 +245,7 @@ def _to_host(a) -> np.ndarray:
 
 
 def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, val_masks=None,
-             batch_size: int | None = None, devices: int | None = None) -> dict:
+             batch_size="auto", devices: int | None = None, chunk_size="auto") -> dict:
     """Fit and score ``spec`` at every sweep point.
 
     ``z, u: (trials, T, .)``, ``y_train, y_test: (trials, T, m)`` (the training targets may be
@@ -200,12 +256,16 @@ def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, 
     all test trials, and the same per level under ``"level<k>/<name>"``.
 
     ``devices``: how many devices the points are split over (``None``: all visible, 1: one
-    device; see :func:`fit_many`); ``batch_size`` points are vmapped at a time on each device.
+    device; see :func:`fit_many`); ``batch_size`` points are vmapped at a time on each device
+    and their test predictions made ``chunk_size`` samples at a time (``"auto"``: both from the
+    memory model, :mod:`fuzzyjax.memory`; see :func:`predict_many`).
     """
     _check_rules(spec)
     mesh = point_mesh(devices)
     trials, t, _ = z.shape
-    flat = lambda a: np.asarray(a).reshape(trials * t, -1)  # noqa: E731
+    flat = lambda a: np.asarray(a).reshape(trials * t, -1)
+    batch_size, chunk_size = _plan(spec, mesh, len(keys), flat(z), flat(u), np.shape(y_train)[-1], batch_size,
+                                   chunk_size, fit=True)
     masks = np.asarray(train_masks, np.float32)
     n = masks.shape[0]
     val = np.zeros_like(masks) if val_masks is None else np.asarray(val_masks, np.float32) * masks
@@ -219,7 +279,7 @@ def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, 
     zf, uf, yf, y_test = (_place(a, mesh, PartitionSpec())
                           for a in (flat(z), flat(u), flat(y_train), np.asarray(y_test)))
     params = _fit_points(spec, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh)
-    pred = _predict_points(spec, params, zf, uf, batch_size=batch_size, mesh=mesh)
+    pred = _predict_points(spec, params, zf, uf, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
     level_values = np.unique(levels)
     level_masks = _place(np.stack([np.asarray(levels == k, np.float32) for k in level_values]), mesh, PartitionSpec())
     overall, per_level = _scores(pred, y_test, test, level_masks)

@@ -1,0 +1,107 @@
+"""Memory model of a sweep: the device bytes one fit point and one predicted sample take, the
+free memory of a device, and the sweep batch size chosen from them.
+
+Symbols: ``N`` samples, ``R`` rules, ``d`` premise dimensions, ``q`` signal inputs, ``P``
+monomials of degree ``<= degree`` in ``d`` variables, ``K = P q`` regressors per rule, ``m``
+outputs, ``s`` bytes per float (4 for float32).
+
+**One fit point** (:func:`fuzzyjax.fit_rules` as a sweep runs it) peaks in the robust least
+squares, where every system of :func:`fuzzyjax.lstsq.ridge_solve` holds three ``(N, k)``
+arrays — the weighted, scaled and weighted-scaled regressors ``Xw, Xs, Xws`` — and three
+``(k, k)`` ones — the normal matrix, its Cholesky factor and that factor's inverse. In
+``"local"`` mode there are ``R m`` systems of ``k = K`` unknowns; in ``"global"`` mode ``m``
+systems of ``k = R K`` plus the joint regressors ``(N, R K)`` once. Without Huber IRLS
+(``robust=False``) the weights do not depend on the output, so the ``(N, k)`` arrays are
+shared by the ``m`` outputs. Beside them live :data:`FIT_SAMPLE_ARRAYS` copies of the
+per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper membership terms
+``(N, R, d)`` (clustering, the firing, fine-tuning's full-sample validation loss)::
+
+    fit_point_bytes = s (3 S N k + 3 S k^2 + [global] N R K + 2 N (K + R + 2 R d))
+    S = R m (local) or m (global),  k = K (local) or R K (global),  S -> S / m if not robust
+
+**One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
+membership terms ``(R, d)`` (XLA fuses lower and upper into one pass), the regressor ``(K,)``,
+the rule outputs ``(R, m)`` and the output ``(m,)``::
+
+    predict_sample_bytes = s (R d + K + R m + m)
+
+The three arrays per system and the two copies of the per-sample terms are what XLA:CPU's
+buffer assignment showed: ``jax.jit(...).lower(...).compile().memory_analysis()`` of the
+sweep's fit and prediction programs (``docs/performance.md``, "Memory model", has the table of
+model against compiled bytes; ``tests/test_memory.py`` keeps it within :data:`STATED_FACTOR`).
+It is an estimate for choosing a batch size, not an allocator.
+"""
+
+from __future__ import annotations
+
+import os
+
+import jax
+
+from .polynomial import n_monomials
+
+FIT_SYSTEM_ARRAYS = 3  # (N, k) and (k, k) arrays per LS system (Xw, Xs, Xws; S, L, L^-1)
+FIT_SAMPLE_ARRAYS = 2  # copies of the per-sample terms (features, firing, memberships) live at once
+STATED_FACTOR = 2.0  # tests: compiled temp bytes / model bytes within [1 / factor, factor]
+CPU_FRACTION = 0.5  # of the host's available RAM a sweep may plan with (shared with everything else)
+GPU_FRACTION = 0.8  # of a GPU's free pool (bytes_limit - bytes_in_use): room for fragmentation
+
+
+def regressors(n_premise: int, n_signal: int, degree: int) -> int:
+    """``K = P q``, the consequent regressors of one rule."""
+    return n_monomials(n_premise, degree) * n_signal
+
+
+def fit_point_bytes(n_samples: int, n_rules: int, n_premise: int, n_signal: int, n_outputs: int,
+                    degree: int, itemsize: int = 4, ls_mode: str = "local", robust: bool = True) -> int:
+    """Device bytes of one fit point (the formula in the module docstring)."""
+    n, r, m = n_samples, n_rules, n_outputs
+    k_rule = regressors(n_premise, n_signal, degree)
+    systems, k = (r * m, k_rule) if ls_mode == "local" else (m, r * k_rule)
+    weighted = systems if robust else systems // m  # IRLS weights differ per output
+    ls = FIT_SYSTEM_ARRAYS * (weighted * n * k + systems * k * k) + (0 if ls_mode == "local" else n * k)
+    per_sample = FIT_SAMPLE_ARRAYS * n * (k_rule + r + 2 * r * n_premise)
+    return itemsize * (ls + per_sample)
+
+
+def predict_sample_bytes(n_rules: int, n_premise: int, n_signal: int, n_outputs: int, degree: int,
+                         itemsize: int = 4) -> int:
+    """Device bytes of one predicted sample of one point: ``s (R d + K + R m + m)``."""
+    k = regressors(n_premise, n_signal, degree)
+    return itemsize * (n_rules * n_premise + k + n_rules * n_outputs + n_outputs)
+
+
+def free_bytes(device: jax.Device, sharing: int = 1) -> int:
+    """Bytes a sweep may plan with on ``device``.
+
+    A GPU (or any device with ``memory_stats``): :data:`GPU_FRACTION` of ``bytes_limit -
+    bytes_in_use`` (XLA's pool, 75 % of the card by default). A CPU device reports no stats:
+    :data:`CPU_FRACTION` of the host's available RAM (``psutil`` if installed, else
+    ``os.sysconf``), split over the ``sharing`` devices that live on the same host (forced host
+    devices all draw on one RAM).
+    """
+    stats = device.memory_stats()
+    if stats and "bytes_limit" in stats:
+        return int(GPU_FRACTION * (stats["bytes_limit"] - stats.get("bytes_in_use", 0)))
+    try:
+        import psutil
+
+        available = psutil.virtual_memory().available
+    except ImportError:
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    return int(CPU_FRACTION * available) // max(sharing, 1)
+
+
+def batch_size(point_bytes: int, n_points: int, free: int) -> int:
+    """Points to vmap at once: as many as fit in ``free`` bytes (at least 1, at most
+    ``n_points``), then evened out so that every ``lax.map`` step has the same width (14 points
+    that fit 10 at a time run as 2 x 7, not 10 + 4: less memory, one compiled step)."""
+    fit = max(1, min(n_points, free // max(point_bytes, 1)))
+    steps = -(-n_points // fit)
+    return -(-n_points // steps)
+
+
+def chunk_size(sample_bytes: int, n_samples: int, n_parallel: int, free: int) -> int:
+    """Samples per prediction chunk so that ``n_parallel`` points x chunk samples fit in ``free``
+    bytes (at least 1, at most ``n_samples``: one chunk, no streaming, when all fit)."""
+    return max(1, min(n_samples, free // max(sample_bytes * n_parallel, 1)))
