@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fuzzyjax.config import FewshotConfig, CompareConfig, from_dict
+from fuzzyjax.config import CompareConfig, FewshotConfig, from_dict
 from fuzzyjax.sweep import evaluate, fit_many, point_mesh, predict_many
 
 # float32 reassociation only: a device's block is vmapped in other batch widths than the
@@ -27,7 +27,7 @@ from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig
 from fuzzyjax.data import stratified_split
 from fuzzyjax.polynomial import dynamics_inputs
 
-def tiny(n_points):
+def tiny(n_points, name="it2pfmbl"):
     rng = np.random.default_rng(0)
     dt, t = 0.01, np.arange(400) * 0.01
     x = np.stack([0.8 * np.sin(w * t + p)[:, None] for w, p in rng.uniform([2, 0], [6, 6], (6, 2))])
@@ -41,15 +41,15 @@ def tiny(n_points):
     keys = jax.random.split(jax.random.key(0), n_points)
     cfg = FitConfig(clustering=ClusteringConfig(n_rules=2, fcm_m=1.5),
                     finetune=FinetuneConfig(epochs=5, batch_size=64, steps_per_epoch=2))
-    return model_spec("it2pfmbl", cfg), z, u, y, levels, masks, keys
+    return model_spec(name, cfg), z, u, y, levels, masks, keys
 """
 exec(TINY)  # the same tiny data set here and in the subprocess  # noqa: S102
 
 
 def assert_same(a: dict, b: dict) -> None:
     assert a.keys() == b.keys()
-    for k in a:
-        np.testing.assert_allclose(a[k], b[k], rtol=RTOL, atol=ATOL, err_msg=k)
+    for k, value in a.items():
+        np.testing.assert_allclose(value, b[k], rtol=RTOL, atol=ATOL, err_msg=k)
 
 
 @pytest.fixture(scope="module")
@@ -73,9 +73,9 @@ def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
 
 
 def test_fit_many_outputs_are_sharded_over_points(sweep3):
-    spec, z, u, y, levels, masks, keys = sweep3
+    spec, z, u, y, _, masks, keys = sweep3
     trials, t, _ = z.shape
-    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)  # noqa: E731
+    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)
     w = jnp.repeat(jnp.asarray(masks[[0, 1, 2, 2]], jnp.float32), t, axis=1)  # P = 4: no padding
     k = keys[jnp.array([0, 1, 2, 2])]
     args = (spec, flat(z), flat(y), flat(u), w, jnp.zeros_like(w), k)
@@ -115,19 +115,22 @@ def test_config_devices_field_is_validated():
 
 
 def test_four_host_devices_equal_one(tmp_path):
-    script = TINY + textwrap.dedent("""
+    # every model, the IT2 and type-1 polynomial ones included: their LS solves used to
+    # deadlock in XLA:CPU's batched LAPACK on forced host devices (docs/performance.md)
+    script = TINY + textwrap.dedent(f"""
         assert jax.device_count() == 4, jax.devices()
         from fuzzyjax.sweep import evaluate
-        spec, z, u, y, levels, masks, keys = tiny(3)  # 3 points on 4 devices: one padded
-        one = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2, devices=1)
-        four = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2)
-        for k in one:
-            assert four[k].shape == one[k].shape, k
-            np.testing.assert_allclose(four[k], one[k], rtol=%g, atol=%g, err_msg=k)
+        for name in ("lkv", "ts", "pfmb", "it2pfmbl"):
+            spec, z, u, y, levels, masks, keys = tiny(3, name)  # 3 points on 4 devices: one padded
+            one = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2, devices=1)
+            four = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2)
+            for k in one:
+                assert four[k].shape == one[k].shape, k
+                np.testing.assert_allclose(four[k], one[k], rtol={RTOL:g}, atol={ATOL:g}, err_msg=name + "/" + k)
         print("ok", jax.device_count())
-    """ % (RTOL, ATOL))
+    """)
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
     done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path)
+                          cwd=tmp_path, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip().endswith("ok 4")
