@@ -1,6 +1,7 @@
 """The memory model (issue 6, item 4): its bytes against XLA's own buffer assignment, the
 automatic batch size, chunked predictions equal to unchunked ones, and clear errors."""
 
+import sys
 import types
 
 import jax
@@ -76,12 +77,16 @@ def test_batch_size_is_evened_out_and_bounded():
     assert memory.chunk_size(sample_bytes=10, n_samples=1000, n_parallel=4, free=10**9) == 1000
 
 
-def test_free_bytes_from_device_stats_or_host_ram():
+def test_free_bytes_from_device_stats_or_host_ram(monkeypatch):
     gpu = types.SimpleNamespace(memory_stats=lambda: {"bytes_limit": 1000, "bytes_in_use": 200})
     assert memory.free_bytes(gpu) == int(memory.GPU_FRACTION * 800)
     cpu = jax.devices("cpu")[0]
     assert cpu.memory_stats() is None  # XLA:CPU keeps no pool statistics: host RAM instead
-    assert 0 < memory.free_bytes(cpu, sharing=2) <= memory.free_bytes(cpu) // 2 + 2**20
+    fake = types.SimpleNamespace(virtual_memory=lambda: types.SimpleNamespace(available=8 * 2**30))
+    monkeypatch.setitem(sys.modules, "psutil", fake)
+    assert memory.free_bytes(cpu, sharing=2) == int(memory.CPU_FRACTION * 8 * 2**30) // 2
+    monkeypatch.setitem(sys.modules, "psutil", None)  # not installed: os.sysconf
+    assert memory.free_bytes(cpu) > 0
 
 
 def _flat(z, u, y):
