@@ -153,6 +153,30 @@ def _add_record(subparsers) -> None:
     p.set_defaults(run=_record)
 
 
+def _partner(args: argparse.Namespace) -> int:
+    import json
+
+    from fuzzyjax.config import load_config
+    from fuzzyjax.partner import PartnerConfig
+    from fuzzyjax.partner_protocol import run_partner
+    from fuzzyjax.partner_report import HEADLINE, write_partner
+
+    cfg = load_config(PartnerConfig, args.config, args.set)
+    files = write_partner(Path(cfg.output), run_partner(cfg), cfg)
+    summary = json.loads(files["summary"].read_text())
+    print(json.dumps({k: summary[k] for k in HEADLINE}, indent=2))
+    return 0
+
+
+def _add_partner(subparsers) -> None:
+    p = subparsers.add_parser("partner", help="shared-control peg transfer with a learned Robotic Partner",
+                              description="Demonstrations by operators A and B, IT2 PFMBL partner models and "
+                                          "baselines, closed loop with operator C; write summary.json, plots "
+                                          "and episodes.rrd.")
+    _config_args(p)
+    p.set_defaults(run=_partner)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fuzzyjax", description="IT2 polynomial fuzzy models in JAX.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -163,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_record(subparsers)
     _add_sweep(subparsers)
     _add_compare(subparsers)
+    _add_partner(subparsers)
     return parser
 
 

@@ -28,6 +28,7 @@ the predicted opening crosses the midpoint (a binary gripper decision from ``h_g
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 import time
 from typing import NamedTuple
@@ -49,6 +50,7 @@ from .sim.peg_transfer import (
     SceneConfig,
     draw_episodes,
     make_rollout,
+    make_scene,
     scripted_right,
 )
 
@@ -171,8 +173,13 @@ def partner_controller(scene: Scene, max_speed: float) -> Controller:
 # ------------------------------------------------------------------ running episodes
 
 
-def _batched(scene: Scene, controller: Controller, right_axis):
-    return jax.jit(jax.vmap(make_rollout(scene, controller), in_axes=(0, 0, right_axis, 0)))
+@functools.lru_cache(maxsize=8)
+def _batched(scene_config: SceneConfig, kind: str, max_speed: float):
+    scene = make_scene(scene_config)
+    if kind == "scripted":
+        return jax.jit(jax.vmap(make_rollout(scene, scripted_right(scene)), in_axes=(0, 0, 0, 0)))
+    controller = partner_controller(scene, max_speed)
+    return jax.jit(jax.vmap(make_rollout(scene, controller), in_axes=(0, 0, None, 0)))
 
 
 def run_episodes(runner, episodes: Episode, left_styles, right_arg, keys, chunk_size: int,
@@ -195,13 +202,12 @@ def run_episodes(runner, episodes: Episode, left_styles, right_arg, keys, chunk_
 
 
 def episode_runner(scene: Scene, kind: str, config: PartnerConfig):
-    """Jitted batch runner: ``kind`` "scripted" (the operator's own right hand, per-episode
-    style) or "partner" (the RP, one :class:`PartnerModels` shared by all episodes)."""
-    if kind == "scripted":
-        return _batched(scene, scripted_right(scene), 0)
-    if kind == "partner":
-        return _batched(scene, partner_controller(scene, config.max_speed), None)
-    raise ValueError(f"kind: must be 'scripted' or 'partner', got {kind!r}")
+    """Jitted batch runner (cached: one compilation per scene and kind): ``kind`` "scripted"
+    (the operator's own right hand, per-episode style) or "partner" (the RP, one
+    :class:`PartnerModels` shared by all episodes)."""
+    if kind not in ("scripted", "partner"):
+        raise ValueError(f"kind: must be 'scripted' or 'partner', got {kind!r}")
+    return _batched(scene.config, kind, config.max_speed)
 
 
 def draw_setup(config: PartnerConfig, style: StyleConfig, key: jax.Array, n: int):

@@ -36,7 +36,7 @@ class StyleConfig:
     """An operator's nominal style; each episode scales every entry by ``exp(spread·N(0,1))``."""
 
     speed: float = 0.06  # mean reach speed [m/s]
-    curvature: float = 0.15  # sideways turn of a reach's direction, fraction of 90°
+    curvature: float = 0.15  # sideways turn of a reach's direction, fraction of 90° (sign: side)
     hesitation_prob: float = 0.2  # chance of a pause before a phase
     hesitation_max: float = 0.6  # longest pause [s]
     tremor: float = 1e-4  # tremor amplitude per axis [m]
@@ -49,8 +49,10 @@ class StyleConfig:
     def validate(self, path: str = "style") -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if not value >= 0:
+            if f.name != "curvature" and not value >= 0:
                 raise ValueError(f"{path}.{f.name}: must be >= 0, got {value}")
+        if not -1 <= self.curvature <= 1:
+            raise ValueError(f"{path}.curvature: must be in [-1, 1] (a fraction of 90°), got {self.curvature}")
         for name in ("speed", "grip_time", "tremor_freq"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{path}.{name}: must be > 0, got {getattr(self, name)}")

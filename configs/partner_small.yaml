@@ -1,0 +1,11 @@
+# A minutes-long run of the partner experiment on a CPU (CI uses an even smaller one).
+scene: {duration: 30.0}
+demos_per_operator: 8
+episodes: 8
+chunk_size: 8
+models: [it2pfmbl]
+fit:
+  clustering: {n_rules: 8}
+  finetune: {epochs: 100, batch_size: 1024, steps_per_epoch: 5, patience: 10}
+record_episodes: 2
+output: results/partner_small
