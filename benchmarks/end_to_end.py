@@ -30,14 +30,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _passes(fn: Callable[[], object], n: int) -> tuple[float, float, int]:
-    """``(compile_s, wall_s, runs)`` from ``n >= 2`` passes of ``fn``: the first compiles."""
+    """``(compile_s, wall_s, runs)`` from ``n >= 2`` passes of ``fn``: the first compiles.
+
+    ``compile_s`` is not clipped: a negative value says the later passes ran slower than the
+    first (other load on the machine), which a clipped 0 would hide."""
     times = []
     for _ in range(n):
         tic = time.perf_counter()
         jax.block_until_ready(jax.tree.leaves(fn()))
         times.append(time.perf_counter() - tic)
     wall = float(np.median(times[1:]))
-    return max(times[0] - wall, 0.0), wall, n - 1
+    return times[0] - wall, wall, n - 1
 
 
 def _sweep_setup(scale: str):
