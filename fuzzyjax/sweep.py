@@ -149,9 +149,10 @@ def _plan(spec: ModelSpec, mesh: Mesh | None, n_points: int, z, u, n_outputs: in
 
     ``"auto"`` sizes come from :mod:`fuzzyjax.memory`: the batch from the bytes of one fit point
     (``fit``) or of one point's predictions, the chunk so that ``batch`` points' predictions fit
-    the same free memory (fit and prediction are separate programs); an explicit integer is used as it is (``batch_size=None``: ``lax.map``'s
-    one point at a time). A chunk that holds all samples is ``None``: one vmap, no streaming.
-    The chosen sizes are reported on stderr. ``z: (N, d)``, ``u: (N, 3n + 1)`` (shapes only)."""
+    the same free memory (fit and prediction are separate programs). An explicit integer is
+    used as it is (``batch_size=None``: ``lax.map``'s one point at a time). A chunk that holds
+    all samples is returned as ``None``: one vmap, no streaming. The chosen sizes are reported
+    on stderr. ``z: (N, d)``, ``u: (N, 3n + 1)`` (only their shapes are read)."""
     check_size(batch_size, "sweep.batch_size", allow_none=True)
     check_size(chunk_size, "chunk_size", allow_none=True)
     n_samples = z.shape[0]
@@ -213,7 +214,8 @@ def predict_many(spec: ModelSpec, params: Params, z, u, batch_size="auto", devic
     """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z: (N, d)``,
     ``u: (N, 3n + 1)``, split over ``devices`` as :func:`fit_many`. Each point's samples are
     predicted ``chunk_size`` at a time (``"auto"``: from the memory model; ``None``: all at
-    once), which bounds the memory of many samples; the numbers do not depend on it."""
+    once), which bounds the memory of many samples; the numbers depend on it only through
+    float32 rounding (another vmap width)."""
     mesh = point_mesh(devices)
     n = jax.tree.leaves(params)[0].shape[0]
     batch_size, chunk_size = _plan(spec, mesh, n, z, u, params.n_outputs, batch_size, chunk_size, fit=False)
