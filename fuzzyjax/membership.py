@@ -96,4 +96,23 @@ def log_interval(kind: str, x, mean, sigma, uncertainty):
     raise ValueError(f"membership: unknown kind {kind!r}; allowed: {MEMBERSHIPS}")
 
 
+def interval_precisions(kind: str, sigma, uncertainty):
+    """Inverse variances ``(a_lower, a_upper)`` of the kinds in :data:`QUADRATIC`.
+
+    For these the log memberships are ``-0.5 (x - mean)^2 a_lower`` and ``-0.5 (x - mean)^2
+    a_upper`` (same arguments as :func:`log_interval`, same spreads), i.e. quadratic in ``x``, which
+    lets :func:`fuzzyjax.model.log_firing_interval` sum them over dimensions as one matrix product.
+    ``a_lower >= a_upper > 0``; each is broadcast over ``sigma`` and ``uncertainty``.
+    """
+    if kind == "gauss_std":
+        s_lo = _spread(sigma)
+        return 1.0 / jnp.square(s_lo), 1.0 / jnp.square(s_lo + jnp.abs(uncertainty))
+    if kind == "gauss":
+        a = 1.0 / jnp.square(_spread(sigma))
+        return a, a
+    raise ValueError(f"membership: {kind!r} is not quadratic in x; quadratic kinds: {QUADRATIC}")
+
+
 MEMBERSHIPS = ("gauss_std", "gauss_mean", "gauss")
+# kinds whose log membership is -0.5 (x - mean)^2 / s^2 with a fixed mean (gauss_mean has |.| and relu)
+QUADRATIC = ("gauss_std", "gauss")

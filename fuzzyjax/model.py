@@ -12,7 +12,7 @@ over samples and are the jit boundary.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -56,9 +56,9 @@ class Params:
     theta: jax.Array
     raw_b: jax.Array
     scaler: Scaler
-    membership: str = dataclasses.field(default="gauss_std", metadata=dict(static=True))
-    degree: int = dataclasses.field(default=1, metadata=dict(static=True))
-    type_reduction: str = dataclasses.field(default="b_weighted", metadata=dict(static=True))
+    membership: str = dataclasses.field(default="gauss_std", metadata={"static": True})
+    degree: int = dataclasses.field(default=1, metadata={"static": True})
+    type_reduction: str = dataclasses.field(default="b_weighted", metadata={"static": True})
 
     @property
     def n_rules(self) -> int:
@@ -80,12 +80,47 @@ class Params:
 def log_firing_interval(params: Params, z_std: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Log firing interval of every rule for one standardised premise ``z_std: (d,)``.
 
-    Returns ``(log_w_lower, log_w_upper)``, each ``(R,)`` (eq. 2, products as sums of logs).
+    Returns ``(log_w_lower, log_w_upper)``, each ``(R,)`` (eq. 2, products as sums of logs), with
+    ``log_w_lower <= log_w_upper <= 0``.
+
+    For the kinds in :data:`fuzzyjax.membership.QUADRATIC` the sum over dimensions is a quadratic
+    form, ``sum_j a_j (z_j - c_j)^2 = [z^2, z, 1] . [a, -2 c a, sum_j c_j^2 a_j]``, so both bounds of
+    all rules are one ``(2d+1,) @ (2d+1, 2R)`` product (see :func:`_quadratic_coefficients`). Under
+    ``vmap`` over samples that is one matmul and no ``(N, R, d)`` temporary: the elementwise
+    ``(z - c)^2`` buffer was the largest in ``predict`` and made inference memory-bound. The
+    expansion loses ``~eps (|z| + |c|)^2 a`` absolutely to cancellation near a centre; with
+    standardised ``z`` and ``c`` that is about 1e-5 in float32 and 1e-14 in float64 in the log
+    firing (docs/performance.md, Benchmarks). ``gauss_mean`` (``|z - c|``, ``relu``) keeps the
+    elementwise form.
     """
     sigma = membership.positive(params.raw_sigma)
     unc = membership.positive(params.raw_uncertainty) - membership.MIN_SPREAD
-    lo, hi = membership.log_interval(params.membership, z_std[None, :], params.centres, sigma, unc)
-    return lo.sum(-1), hi.sum(-1)
+    if params.membership not in membership.QUADRATIC:
+        lo, hi = membership.log_interval(params.membership, z_std[None, :], params.centres, sigma, unc)
+        return lo.sum(-1), hi.sum(-1)
+    coef = _quadratic_coefficients(params, sigma, unc)
+    feats = jnp.concatenate([jnp.square(z_std), z_std, jnp.ones_like(z_std[:1])])
+    # full float32 products: the GPU default (TF32, a 10-bit mantissa) would break the float32 contract
+    quad = jnp.matmul(feats, coef, precision=jax.lax.Precision.HIGHEST)
+    n_rules = params.n_rules
+    # the rounding of the expansion can leave a slightly negative form or swap nearly equal
+    # bounds; clamping restores 0 >= log_w_upper >= log_w_lower exactly, as the direct form has it
+    quad_hi = jnp.maximum(quad[-n_rules:], 0.0)
+    quad_lo = jnp.maximum(quad[:n_rules], quad_hi)
+    return -0.5 * quad_lo, -0.5 * quad_hi
+
+
+def _quadratic_coefficients(params: Params, sigma: jax.Array, unc: jax.Array) -> jax.Array:
+    """Coefficients ``(2d+1, B R)`` of the quadratic firing form, ``B = 2`` bounds (lower rules
+    first, then upper) for ``gauss_std``, ``B = 1`` for the type-1 ``gauss`` (lower = upper).
+
+    Depends on the parameters only, so under ``vmap`` over samples it is computed once.
+    """
+    a_lo, a_hi = membership.interval_precisions(params.membership, sigma, unc)  # (R, d) each
+    a = a_lo[None] if params.membership == "gauss" else jnp.stack([a_lo, a_hi])  # (B, R, d)
+    c = params.centres
+    coef = jnp.concatenate([a, -2.0 * c * a, jnp.sum(c * c * a, -1, keepdims=True)], -1)  # (B, R, 2d+1)
+    return coef.reshape(-1, coef.shape[-1]).T
 
 
 def b_lower(params: Params) -> jax.Array:
@@ -120,26 +155,31 @@ def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: flo
     """Exact Karnik–Mendel type reduction: the output interval ``[y_l, y_r]``.
 
     ``w_lower, w_upper, y: (..., R)`` (any leading batch dims; ``0 <= w_lower <= w_upper``).
-    The KM iterations converge to a switch point; here every one of the ``R + 1`` switch points
-    of the sorted rule outputs is evaluated at once with cumulative sums and the extreme taken,
-    which is the same fixed point, loop-free (Mendel 2017, Sec. 7.3). Returns ``(y_l, y_r)``,
-    each ``(...)``.
+    Returns ``(y_l, y_r)``, each ``(...)``.
+
+    ``y_l`` is the smallest weighted mean over the weight box; its optimal vertex weights rules
+    with ``y_i < y_l`` by ``w_upper`` and those with ``y_i > y_l`` by ``w_lower`` (a rule with
+    ``y_i = y_l`` does not move the mean). That vertex is ``{y_i <= y_k} -> w_upper`` for the
+    rule ``k`` with the largest ``y_k <= y_l``, so the minimum over the ``R`` candidates ``k`` of
+    that centroid is exactly the KM fixed point (Mendel 2017, Sec. 7.3), ties in ``y`` included
+    (equal outputs share one mask); ``y_r`` is the maximum with ``{y_i >= y_k} -> w_upper``.
+    (The all-``w_lower`` switch point of the sorted form is never needed: the smallest output is
+    ``<= y_l``, so weighting it by ``w_upper`` never raises the mean.)
+    Every candidate is ``O(R)``, so ``O(R^2)`` per sample, but without the ``argsort`` and gathers
+    of the sorted form: XLA:CPU runs a sort with a scalar comparator per comparison, which made
+    it slower than the masked sums at every rule count measured (4-64, docs/performance.md).
     """
-    order = jnp.argsort(y, axis=-1)
-    y_s = jnp.take_along_axis(y, order, -1)
-    lo = jnp.take_along_axis(w_lower, order, -1)
-    hi = jnp.take_along_axis(w_upper, order, -1)
+    y_i, y_k = y[..., None, :], y[..., :, None]  # (..., 1, R) rules, (..., R, 1) candidates
+    wy_lo, wy_hi = (w_lower * y)[..., None, :], (w_upper * y)[..., None, :]
+    lo, hi = w_lower[..., None, :], w_upper[..., None, :]
 
-    def switch_points(w_first, w_last):
-        # rules 0..k-1 (smallest outputs) weighted by w_first, k..R-1 by w_last, k = 0..R
-        zero = jnp.zeros_like(y_s[..., :1])
-        head_n = jnp.concatenate([zero, jnp.cumsum(w_first * y_s, -1)], -1)
-        head_d = jnp.concatenate([zero, jnp.cumsum(w_first, -1)], -1)
-        tail_n = jnp.concatenate([jnp.cumsum((w_last * y_s)[..., ::-1], -1)[..., ::-1], zero], -1)
-        tail_d = jnp.concatenate([jnp.cumsum(w_last[..., ::-1], -1)[..., ::-1], zero], -1)
-        return (head_n + tail_n) / (head_d + tail_d + eps)
+    def centroids(upper):
+        # (..., R): candidate k weights the rules in upper[k, :] by w_upper, the rest by w_lower
+        num = jnp.where(upper, wy_hi, wy_lo).sum(-1)
+        den = jnp.where(upper, hi, lo).sum(-1)
+        return num / (den + eps)
 
-    return switch_points(hi, lo).min(-1), switch_points(lo, hi).max(-1)
+    return centroids(y_i <= y_k).min(-1), centroids(y_i >= y_k).max(-1)
 
 
 def _km_one(log_lo, log_hi, y_rules):

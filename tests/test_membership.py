@@ -75,3 +75,19 @@ def test_gradient_matches_finite_differences(x64):
 def test_unknown_kind_names_field():
     with pytest.raises(ValueError, match="membership"):
         mf.log_interval("triangle", 0.0, 0.0, 1.0, 0.1)
+
+
+@pytest.mark.parametrize("kind", mf.QUADRATIC)
+def test_interval_precisions_reproduce_log_interval(kind):
+    key = jax.random.key(1)
+    x, c, s, u = (jax.random.normal(k, (1000,)) * 2 for k in jax.random.split(key, 4))
+    a_lo, a_hi = mf.interval_precisions(kind, s, u)
+    lo, hi = mf.log_interval(kind, x, c, s, u)
+    np.testing.assert_allclose(-0.5 * (x - c) ** 2 * a_lo, lo, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(-0.5 * (x - c) ** 2 * a_hi, hi, rtol=1e-5, atol=1e-6)
+    assert np.all(a_lo >= a_hi) and np.all(a_hi > 0)
+
+
+def test_interval_precisions_rejects_uncertain_mean():
+    with pytest.raises(ValueError, match="not quadratic"):
+        mf.interval_precisions("gauss_mean", 1.0, 0.1)

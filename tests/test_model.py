@@ -72,6 +72,24 @@ def test_karnik_mendel_matches_brute_force_and_iterative():
     np.testing.assert_allclose(y_r, it_r, rtol=1e-5, atol=1e-6)
 
 
+def test_karnik_mendel_ties_and_batch_dims():
+    """Repeated rule outputs (candidates share a mask), one rule, and several leading dims."""
+    rng = np.random.default_rng(1)
+    n, R = 200, 6
+    lo = rng.uniform(0.0, 1, (n, R))
+    hi = lo + rng.uniform(0, 1, (n, R))
+    y = rng.integers(-2, 3, (n, R)).astype(np.float64)  # 5 values over 6 rules: always ties
+    y_l, y_r = karnik_mendel(jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(y))
+    bf = np.array([brute_force_km(lo[i], hi[i], y[i]) for i in range(n)])
+    np.testing.assert_allclose(np.c_[y_l, y_r], bf, rtol=1e-5, atol=1e-6)
+    b_l, b_r = karnik_mendel(jnp.asarray(lo).reshape(10, 20, R), jnp.asarray(hi).reshape(10, 20, R),
+                             jnp.asarray(y).reshape(10, 20, R))
+    assert b_l.shape == b_r.shape == (10, 20)
+    np.testing.assert_array_equal(np.c_[b_l.ravel(), b_r.ravel()], np.c_[y_l, y_r])
+    one = karnik_mendel(jnp.array([[0.3]]), jnp.array([[0.9]]), jnp.array([[1.5]]))
+    np.testing.assert_allclose(np.ravel(one), [1.5, 1.5], rtol=1e-6)
+
+
 def test_km_degenerate_interval_is_type1_mean():
     w = jnp.array([0.2, 0.5, 0.3])
     y = jnp.array([1.0, -2.0, 4.0])
@@ -107,23 +125,59 @@ def test_jit_vmap_grad_agree_with_plain():
     plain = np.stack([model.predict_one(p, z[i], u[i]) for i in range(16)])
     np.testing.assert_allclose(jax.jit(jax.vmap(model.predict_one, (None, 0, 0)))(p, z, u), plain, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(model.predict(p, z, u), plain, rtol=1e-5, atol=1e-6)
-    f = lambda q: jnp.sum(jax.vmap(model.predict_one, (None, 0, 0))(q, z, u) ** 2)  # noqa: E731
+    f = lambda q: jnp.sum(jax.vmap(model.predict_one, (None, 0, 0))(q, z, u) ** 2)
     g_jit = jax.jit(jax.grad(f))(p)
     g = jax.grad(f)(p)
     for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(g_jit)):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
-def test_grad_matches_finite_differences(x64):
-    p = random_params(jax.random.key(10))
+@pytest.mark.parametrize("kind,tr", [("gauss_std", "b_weighted"), ("gauss", "b_weighted"),
+                                     ("gauss_mean", "b_weighted"), ("gauss_std", "km")])
+@pytest.mark.parametrize("leaf", ["centres", "raw_sigma", "raw_uncertainty"])
+def test_grad_matches_finite_differences(x64, kind, tr, leaf):
+    """Through the quadratic-form firing (gauss_std, gauss), the elementwise one (gauss_mean) and
+    the sort-free KM (min/max over candidate switch points)."""
+    import dataclasses
+    p = random_params(jax.random.key(10), kind=kind, tr=tr)
     z, u = sample_inputs(jax.random.key(11), n=8)
-    f = lambda c: jnp.sum(model.predict(p.__class__(**{**p.__dict__, "centres": c}), z, u))  # noqa: E731
-    c = p.centres
+    f = lambda c: jnp.sum(model.predict(dataclasses.replace(p, **{leaf: c}), z, u))
+    c = getattr(p, leaf)
     g = jax.grad(f)(c)
     eps = 1e-6
     for idx in [(0, 0), (1, 2), (3, 1)]:
         fd = (f(c.at[idx].add(eps)) - f(c.at[idx].add(-eps))) / (2 * eps)
         np.testing.assert_allclose(g[idx], fd, rtol=1e-5, atol=1e-8)
+
+
+def _elementwise_log_firing(p, z_std):
+    """The direct form: sum over dimensions of the elementwise log memberships, ``(N, R)`` each."""
+    from fuzzyjax import membership
+    sigma = membership.positive(p.raw_sigma)
+    unc = membership.positive(p.raw_uncertainty) - membership.MIN_SPREAD
+    lo, hi = membership.log_interval(p.membership, z_std[:, None, :], p.centres, sigma, unc)
+    return lo.sum(-1), hi.sum(-1)
+
+
+@pytest.mark.parametrize("kind", ["gauss_std", "gauss_mean", "gauss"])
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_log_firing_interval_matches_elementwise(kind, dtype):
+    """The quadratic form ``[z^2, z, 1] @ coef`` against the elementwise sum, at random points,
+    exactly at the centres (worst cancellation) and far away; the ordering contract holds."""
+    with jax.enable_x64(dtype == "float64"):
+        p = random_params(jax.random.key(15), R=5, d=9, kind=kind)
+        p = jax.tree.map(lambda a: a.astype(dtype), p)
+        z, _ = sample_inputs(jax.random.key(16), n=300, d=9, scale=1.5)
+        z_std = jnp.concatenate([z.astype(dtype), p.centres, p.centres + 1e-3, jnp.full((2, 9), 1e3, dtype)])
+        lo, hi = jax.vmap(model.log_firing_interval, (None, 0))(p, z_std)
+        with jax.enable_x64(True):
+            p64 = jax.tree.map(lambda a: a.astype("float64"), p)
+            want_lo, want_hi = _elementwise_log_firing(p64, z_std.astype("float64"))
+        # absolute error in the log firing = relative error of the firing strength
+        atol, rtol = (1e-12, 1e-14) if dtype == "float64" else (2e-5, 1e-6)
+        np.testing.assert_allclose(lo, want_lo, rtol=rtol, atol=atol)
+        np.testing.assert_allclose(hi, want_hi, rtol=rtol, atol=atol)
+        assert np.all(np.asarray(lo) <= np.asarray(hi)) and np.all(np.asarray(hi) <= 0)
 
 
 def test_no_recompile_on_second_call():
