@@ -57,7 +57,7 @@ def outcome_stats(record: Record, peg_target, scene: Scene) -> dict:
     """Success rate and completion-time statistics of a batch of episodes."""
     out = task_outcome(record, peg_target, scene)
     done = out.completion_s[out.success]
-    stat = lambda f: float(f(done)) if done.size else float("nan")  # noqa: E731
+    stat = lambda f: float(f(done)) if done.size else float("nan")
     return {"success_rate": float(out.success.mean()), "n_episodes": int(out.success.size),
             "completion_s_median": stat(np.median),
             "completion_s_p90": stat(lambda a: np.percentile(a, 90)),
@@ -85,7 +85,7 @@ def trajectory_error(models: PartnerModels, x, v, theta, mask, record: Record, s
 def run_partner(config: PartnerConfig) -> dict:
     """Run the whole protocol; returns every measure, the records and the fitted models."""
     tic = time.perf_counter()
-    log = lambda msg: print(f"partner: {msg} ({time.perf_counter() - tic:.0f} s)", file=sys.stderr, flush=True)  # noqa: E731
+    log = lambda msg: print(f"partner: {msg} ({time.perf_counter() - tic:.0f} s)", file=sys.stderr, flush=True)
     scene = make_scene(config.scene)
     scripted = episode_runner(scene, "scripted", config)
     demos, demo_eps, who = demonstrations(config, scene, scripted)
@@ -118,8 +118,8 @@ def run_partner(config: PartnerConfig) -> dict:
         stats = outcome_stats(rec, target, scene)
         t_l, path_l = engaged(rec, "left")
         stats.update(engaged_s=t_l * config.scene.control_dt, path_m=path_l, trajectory=err)
-        stats["workload_reduction"] = 1.0 - stats["engaged_s"].mean() / results["alone"]["engaged_s"].mean()
-        stats["path_reduction"] = 1.0 - stats["path_m"].mean() / results["alone"]["path_m"].mean()
+        stats["workload_reduction"] = float(1.0 - stats["engaged_s"].mean() / results["alone"]["engaged_s"].mean())
+        stats["path_reduction"] = float(1.0 - stats["path_m"].mean() / results["alone"]["path_m"].mean())
         results[name] = stats
         models[name], records[name] = fitted, rec
         log(f"{name}: success {stats['success_rate']:.2f}, median {stats['completion_s_median']:.1f} s, "

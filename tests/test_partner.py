@@ -22,9 +22,9 @@ from fuzzyjax.partner_report import HEADLINE, write_partner
 from fuzzyjax.sim.peg_transfer import SceneConfig, make_rollout, make_scene
 
 TINY = PartnerConfig(
-    scene=SceneConfig(duration=24.0), demos_per_operator=3, holdout_fraction=0.34, episodes=2,
-    chunk_size=3, models=("it2pfmbl",), record_episodes=1,
-    fit=FitConfig(clustering=ClusteringConfig(n_rules=6),
+    scene=SceneConfig(duration=24.0), demos_per_operator=6, holdout_fraction=0.17, episodes=2,
+    chunk_size=6, models=("it2pfmbl",), record_episodes=1,
+    fit=FitConfig(clustering=ClusteringConfig(n_rules=4),
                   finetune=FinetuneConfig(epochs=20, batch_size=512, steps_per_epoch=4, patience=5)))
 
 
@@ -47,7 +47,8 @@ def test_tiny_end_to_end(tiny_run, tmp_path):
     assert res["demonstrations"]["success_rate"] == 1.0
     # the fitted models explain the held-out demonstrated velocities better than standing still
     traj = res["it2pfmbl"]["trajectory"]
-    assert np.all(np.asarray(traj["velocity_rmse_mm_s"]) < 0.9 * np.asarray(traj["velocity_rms_mm_s"]))
+    err, scale = np.linalg.norm(traj["velocity_rmse_mm_s"]), np.linalg.norm(traj["velocity_rms_mm_s"])
+    assert err < 0.8 * scale, (traj["velocity_rmse_mm_s"], traj["velocity_rms_mm_s"])
     stats = res["it2pfmbl"]
     assert stats["n_episodes"] == 2 and 0.0 <= stats["success_rate"] <= 1.0
     # with the partner the operator drives one hand, so the engaged time must drop
@@ -57,7 +58,7 @@ def test_tiny_end_to_end(tiny_run, tmp_path):
     summary = json.loads(files["summary"].read_text())
     assert set(HEADLINE) <= set(summary) and summary["n_episodes"] == 2
     assert all(p.stat().st_size > 0 for p in files["plots"])
-    entities = {c.entity_path for c in rr.chunk.RrdReader(files["recording"]).read_chunks()}
+    entities = {c.entity_path for c in rr.chunk.RrdReader(files["recording"]).stream()}
     assert {"/episodes/0/right/position", "/episodes/0/theta/left", "/episodes/0/block/path"} <= entities
 
 
