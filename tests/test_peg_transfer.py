@@ -8,9 +8,21 @@ import numpy as np
 import pytest
 
 from fuzzyjax.config import from_dict
-from fuzzyjax.partner import PartnerConfig, demonstrations, draw_setup, episode_runner, run_episodes
+from fuzzyjax.partner import (
+    PartnerConfig,
+    demonstrations,
+    draw_setup,
+    episode_runner,
+    run_episodes,
+)
 from fuzzyjax.sim.operators import StyleConfig
-from fuzzyjax.sim.peg_transfer import SceneConfig, grasp_update, make_scene, mjx, task_outcome
+from fuzzyjax.sim.peg_transfer import (
+    SceneConfig,
+    grasp_update,
+    make_scene,
+    mjx,
+    task_outcome,
+)
 
 SCENE = SceneConfig(duration=24.0)
 STEADY = StyleConfig(speed=0.05, curvature=0.0, hesitation_prob=0.0, tremor=0.0, reaction=0.2,
@@ -63,10 +75,9 @@ def test_grasp_rule():
 
 
 def _config(**kw):
-    base = dict(scene=SCENE, operators=dataclasses.replace(PartnerConfig().operators, a=STEADY, b=STEADY),
-                demos_per_operator=2, episodes=2, chunk_size=2)
-    base.update(kw)
-    return PartnerConfig(**base)
+    base = {"scene": SCENE, "demos_per_operator": 2, "episodes": 2, "chunk_size": 2,
+            "operators": dataclasses.replace(PartnerConfig().operators, a=STEADY, b=STEADY)}
+    return PartnerConfig(**{**base, **kw})
 
 
 def test_scripted_perfect_transfer_succeeds(scene):
