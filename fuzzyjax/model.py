@@ -166,17 +166,24 @@ def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: flo
     (The all-``w_lower`` switch point of the sorted form is never needed: the smallest output is
     ``<= y_l``, so weighting it by ``w_upper`` never raises the mean.)
     Every candidate is ``O(R)``, so ``O(R^2)`` per sample, but without the ``argsort`` and gathers
-    of the sorted form: XLA:CPU runs a sort with a scalar comparator per comparison, which made
-    it slower than the masked sums at every rule count measured (4-64, docs/performance.md).
+    of the sorted form: XLA:CPU runs a sort with a scalar comparator per comparison. Measured on
+    CPU (docs/performance.md) this is 8x faster at 4 rules and 17x at 16, but slower than the
+    sort at 32-64 rules, where XLA:CPU stops vectorising the ``(R, R)`` reduction.
     """
+    dtype = jnp.result_type(w_lower, w_upper, y)
+    w_lower, w_upper, y = (a.astype(dtype) for a in jnp.broadcast_arrays(w_lower, w_upper, y))
     y_i, y_k = y[..., None, :], y[..., :, None]  # (..., 1, R) rules, (..., R, 1) candidates
     wy_lo, wy_hi = (w_lower * y)[..., None, :], (w_upper * y)[..., None, :]
     lo, hi = w_lower[..., None, :], w_upper[..., None, :]
+    zero = jnp.zeros((), dtype)
 
     def centroids(upper):
-        # (..., R): candidate k weights the rules in upper[k, :] by w_upper, the rest by w_lower
-        num = jnp.where(upper, wy_hi, wy_lo).sum(-1)
-        den = jnp.where(upper, hi, lo).sum(-1)
+        # (..., R): candidate k weights the rules in upper[..., k, :] by w_upper, the rest by
+        # w_lower. Numerator and denominator are one variadic reduction: as two separate sums
+        # XLA:CPU materialised the (..., R, R) selections (4 GiB at N = 10^6, R = 16; 62 GiB at
+        # R = 64), as one reduce it fuses them into the loop and nothing (..., R, R) is stored
+        num, den = jax.lax.reduce((jnp.where(upper, wy_hi, wy_lo), jnp.where(upper, hi, lo)), (zero, zero),
+                                  lambda a, b: (a[0] + b[0], a[1] + b[1]), (y.ndim,))
         return num / (den + eps)
 
     return centroids(y_i <= y_k).min(-1), centroids(y_i >= y_k).max(-1)
