@@ -82,7 +82,7 @@ class PartnerConfig:
 
     scene: SceneConfig = SceneConfig()
     operators: OperatorsConfig = OperatorsConfig()
-    demos_per_operator: int = 30  # human–human demonstrations each by A and B
+    demos_per_operator: int = 60  # human–human demonstrations each by A and B
     holdout_fraction: float = 0.2  # demonstrations kept out of the fit (trajectory error)
     episodes: int = 100  # closed-loop test episodes with operator C
     chunk_size: int = 100  # episodes per compiled call
