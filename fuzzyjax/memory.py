@@ -20,10 +20,11 @@ per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper member
     S = R m (local) or m (global),  k = K (local) or R K (global),  S -> S / m if not robust
 
 **One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
-membership terms ``(R, d)`` (XLA fuses lower and upper into one pass), the regressor ``(K,)``,
-the rule outputs ``(R, m)`` and the output ``(m,)``::
+quadratic premise features ``[z², z, 1]`` ``(2d + 1,)`` and the lower and upper log firing
+``(2R,)`` (for ``gauss_mean``, whose firing is not one matmul, the membership terms ``(R, d)``
+instead), the regressor ``(K,)``, the rule outputs ``(R, m)`` and the output ``(m,)``::
 
-    predict_sample_bytes = s (R d + K + R m + m)
+    predict_sample_bytes = s (2d + 1 + 2R + K + R m + m)      (gauss_mean: R d for 2d + 1 + 2R)
 
 The three arrays per system and the two copies of the per-sample terms are what XLA:CPU's
 buffer assignment showed: ``jax.jit(...).lower(...).compile().memory_analysis()`` of the
@@ -65,10 +66,11 @@ def fit_point_bytes(n_samples: int, n_rules: int, n_premise: int, n_signal: int,
 
 
 def predict_sample_bytes(n_rules: int, n_premise: int, n_signal: int, n_outputs: int, degree: int,
-                         itemsize: int = 4) -> int:
-    """Device bytes of one predicted sample of one point: ``s (R d + K + R m + m)``."""
+                         itemsize: int = 4, membership: str = "gauss_std") -> int:
+    """Device bytes of one predicted sample of one point (module docstring)."""
     k = regressors(n_premise, n_signal, degree)
-    return itemsize * (n_rules * n_premise + k + n_rules * n_outputs + n_outputs)
+    firing = n_rules * n_premise if membership == "gauss_mean" else 2 * n_premise + 1 + 2 * n_rules
+    return itemsize * (firing + k + n_rules * n_outputs + n_outputs)
 
 
 def free_bytes(device: jax.Device, sharing: int = 1) -> int:

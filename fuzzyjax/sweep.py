@@ -167,7 +167,7 @@ def _plan(spec: ModelSpec, mesh: Mesh | None, n_points: int, z, u, n_outputs: in
     local = 1 if mesh is None else sum(d.process_index == jax.process_index() for d in mesh.devices.flat)
     free = memory.free_bytes(device, sharing=local)
     per_device = -(-n_points // (1 if mesh is None else mesh.size))
-    sample = memory.predict_sample_bytes(**dims)
+    sample = memory.predict_sample_bytes(**dims, membership=cfg.model.membership)
     point = (memory.fit_point_bytes(n_samples, **dims, ls_mode=cfg.lstsq.mode, robust=robust) if fit
              else n_samples * sample)
     note = []

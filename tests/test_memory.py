@@ -103,9 +103,9 @@ def test_chunked_predictions_and_metrics_equal_unchunked(sweep3):
     whole = sweep.predict_many(spec, params, zf, uf, batch_size=3, devices=1, chunk_size=None)
     for chunk in (7, 1000):  # 2394 samples: a remainder step, and few large chunks
         chunked = sweep.predict_many(spec, params, zf, uf, batch_size=3, devices=1, chunk_size=chunk)
-        # every sample is the same per-sample program; only the vmap width differs, which
-        # XLA:CPU may vectorise with other rounding: float32 tolerance, not bitwise
-        np.testing.assert_allclose(chunked, whole, rtol=1e-6, atol=1e-6)
+        # every sample is the same per-sample program; only the vmap width differs, at which
+        # XLA:CPU blocks the firing matmul differently: float32 tolerance, not bitwise
+        np.testing.assert_allclose(chunked, whole, rtol=1e-5, atol=1e-5)
     args = (spec, z, u, y, y, masks, keys, levels)
     assert_same(sweep.evaluate(*args, batch_size=3, devices=1, chunk_size=None),
                 sweep.evaluate(*args, batch_size=3, devices=1, chunk_size=50))
