@@ -6,7 +6,7 @@ data:
 fraction: 0.1                      # the paper's 10/90 split
 seeds: 10
 models: [lkv, ts, pfmb, it2pfmbl_ls, it2pfmbl]
-batch_size: 10
+batch_size: auto                  # sweep points vmapped at once: from the free memory (fuzzyjax.memory); an int overrides
 robustness:                        # corruption of the training forces only
   noise_std: 0.5                   # [N]
   outlier_fraction: 0.05

@@ -7,7 +7,7 @@ sweep:
   fractions: [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9]
   seeds: 10
   models: [lkv, ts, pfmb, it2pfmbl]
-  batch_size: 10                   # sweep points vmapped at once
+  batch_size: auto                 # sweep points vmapped at once: from the free memory (fuzzyjax.memory); an int overrides
   val_trials: 0.0                  # 0: early stopping on a random 20 % of the training samples
   output: results/fewshot
 fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.baselines)
