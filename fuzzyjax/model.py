@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -151,42 +152,110 @@ def _km_centre(params, log_lo, log_hi, y_rules):
 _REDUCERS: dict[str, Callable] = {"b_weighted": _b_weighted, "nie_tan": _nie_tan, "km": _km_centre}
 
 
+_KM_LANES = 8  # rules per lane block of the masked sums (one AVX2 vector of float32)
+_KM_CHUNK = 256  # samples per KM while loop
+
+
 def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: float = 1e-30):
     """Exact Karnik–Mendel type reduction: the output interval ``[y_l, y_r]``.
 
     ``w_lower, w_upper, y: (..., R)`` (any leading batch dims; ``0 <= w_lower <= w_upper``).
     Returns ``(y_l, y_r)``, each ``(...)``.
 
-    ``y_l`` is the smallest weighted mean over the weight box; its optimal vertex weights rules
-    with ``y_i < y_l`` by ``w_upper`` and those with ``y_i > y_l`` by ``w_lower`` (a rule with
-    ``y_i = y_l`` does not move the mean). That vertex is ``{y_i <= y_k} -> w_upper`` for the
-    rule ``k`` with the largest ``y_k <= y_l``, so the minimum over the ``R`` candidates ``k`` of
-    that centroid is exactly the KM fixed point (Mendel 2017, Sec. 7.3), ties in ``y`` included
-    (equal outputs share one mask); ``y_r`` is the maximum with ``{y_i >= y_k} -> w_upper``.
-    (The all-``w_lower`` switch point of the sorted form is never needed: the smallest output is
-    ``<= y_l``, so weighting it by ``w_upper`` never raises the mean.)
-    Every candidate is ``O(R)``, so ``O(R^2)`` per sample, but without the ``argsort`` and gathers
-    of the sorted form: XLA:CPU runs a sort with a scalar comparator per comparison. Measured on
-    CPU (docs/performance.md) this is 8x faster at 4 rules and 17x at 16, but slower than the
-    sort at 32-64 rules, where XLA:CPU stops vectorising the ``(R, R)`` reduction.
+    The KM iteration itself (Mendel 2017, Sec. 7.3), vectorised over samples: ``y_l`` is the root
+    of ``g(t) = sum_i w_i(t) (y_i - t)`` with ``w_i(t) = w_upper`` for ``y_i <= t`` and
+    ``w_lower`` otherwise (a rule with ``y_i = t`` does not move the mean, so ties need no
+    split); ``t <- centroid(w(t))`` is Newton's method on this decreasing piecewise-linear ``g``.
+    From the centroid of ``(w_lower + w_upper) / 2`` every step that lowers ``t`` shrinks the set
+    ``{y_i <= t}``, so it stops, exactly at the fixed point, after at most ``R + 1`` improving
+    steps (typically 2–3); a sample is done at the first step that does not lower ``t``
+    (``y_r`` likewise upwards with ``{y_i >= t}``). No sort (XLA:CPU runs a sort with a scalar
+    comparator per comparison) and ``O(R)`` per step instead of the ``O(R^2)`` of trying every
+    rule as the switch point, which XLA:CPU stopped vectorising beyond 16 rules (8 s at 64 rules
+    and 10^6 samples). Two layout choices, both measured on CPU (docs/performance.md): the rules
+    are reduced as ``(R / 8, 8)`` blocks, first over the blocks with 8 lanes kept (XLA:CPU emits
+    that as AVX2 vector adds; the flat reduction over the minor rule axis came out scalar, 2x
+    slower at 64 rules), and the samples go through the while loop in chunks of 256 (data in
+    cache, and each chunk stops at its own slowest sample). Gradients: a custom JVP with the
+    final switch sets held fixed (piecewise the same function).
     """
     dtype = jnp.result_type(w_lower, w_upper, y)
     w_lower, w_upper, y = (a.astype(dtype) for a in jnp.broadcast_arrays(w_lower, w_upper, y))
-    y_i, y_k = y[..., None, :], y[..., :, None]  # (..., 1, R) rules, (..., R, 1) candidates
-    wy_lo, wy_hi = (w_lower * y)[..., None, :], (w_upper * y)[..., None, :]
-    lo, hi = w_lower[..., None, :], w_upper[..., None, :]
-    zero = jnp.zeros((), dtype)
+    return _km_interval(w_lower, w_upper, y, eps)
 
-    def centroids(upper):
-        # (..., R): candidate k weights the rules in upper[..., k, :] by w_upper, the rest by
-        # w_lower. Numerator and denominator are one variadic reduction: as two separate sums
-        # XLA:CPU materialised the (..., R, R) selections (4 GiB at N = 10^6, R = 16; 62 GiB at
-        # R = 64), as one reduce it fuses them into the loop and nothing (..., R, R) is stored
-        num, den = jax.lax.reduce((jnp.where(upper, wy_hi, wy_lo), jnp.where(upper, hi, lo)), (zero, zero),
-                                  lambda a, b: (a[0] + b[0], a[1] + b[1]), (y.ndim,))
-        return num / (den + eps)
 
-    return centroids(y_i <= y_k).min(-1), centroids(y_i >= y_k).max(-1)
+def _km_sums(upper_l, upper_r, w_lower, w_upper, y):
+    # numerator and denominator of both ends: [y_i <= t_l] / [y_i >= t_r] -> w_upper
+    lo_y, hi_y = w_lower * y, w_upper * y
+    return (jnp.where(upper_l, hi_y, lo_y).sum(-1), jnp.where(upper_l, w_upper, w_lower).sum(-1),
+            jnp.where(upper_r, hi_y, lo_y).sum(-1), jnp.where(upper_r, w_upper, w_lower).sum(-1))
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _km_interval(w_lower, w_upper, y, eps):
+    batch, n_rules = y.shape[:-1], y.shape[-1]
+    flat = [a.reshape(-1, n_rules) for a in (w_lower, w_upper, y)]
+    n = flat[0].shape[0]
+    chunk = min(_KM_CHUNK, n)
+    n_chunks = -(-n // chunk)
+    # zero-weight padding (rules to a multiple of the lanes, samples to whole chunks) adds 0 to
+    # every sum; an all-padding sample stops at its first step
+    pad_r = -n_rules % _KM_LANES
+    flat = [jnp.pad(a, ((0, n_chunks * chunk - n), (0, pad_r))) for a in flat]
+    blocks = [a.reshape(n_chunks, chunk, (n_rules + pad_r) // _KM_LANES, _KM_LANES) for a in flat]
+    if n_chunks == 1:
+        t_l, t_r = _km_loop(*(a[0] for a in blocks), n_rules, eps)
+    else:
+        t_l, t_r = jax.lax.map(lambda a: _km_loop(*a, n_rules, eps), blocks)
+    return t_l.reshape(-1)[:n].reshape(batch), t_r.reshape(-1)[:n].reshape(batch)
+
+
+def _km_loop(lo, hi, y, n_rules, eps):
+    # lo, hi, y: (chunk, R / lanes, lanes)
+    zero = jnp.zeros((), y.dtype)
+    lo_y, hi_y = lo * y, hi * y
+
+    def add(a, b):
+        return tuple(p + q for p, q in zip(a, b))
+
+    def step(t_l, t_r):
+        up_l, up_r = y <= t_l[:, None, None], y >= t_r[:, None, None]
+        sums = (jnp.where(up_l, hi_y, lo_y), jnp.where(up_l, hi, lo),
+                jnp.where(up_r, hi_y, lo_y), jnp.where(up_r, hi, lo))
+        # over the blocks first (8 lanes kept: vectorised), then over the lanes; one variadic
+        # reduce each, so that no (chunk, R) selection is stored
+        sums = jax.lax.reduce(sums, (zero,) * 4, add, (1,))
+        num_l, den_l, num_r, den_r = jax.lax.reduce(sums, (zero,) * 4, add, (1,))
+        return num_l / (den_l + eps), num_r / (den_r + eps)
+
+    def cond(state):
+        it, _, _, done = state
+        return (it < n_rules + 2) & ~jnp.all(done)
+
+    def body(state):
+        it, t_l, t_r, _ = state
+        new_l, new_r = step(t_l, t_r)
+        lower, higher = new_l < t_l, new_r > t_r  # False for NaN: the loop ends
+        return it + 1, jnp.where(lower, new_l, t_l), jnp.where(higher, new_r, t_r), ~(lower | higher)
+
+    mid = lo + hi
+    t0 = (mid * y).sum((1, 2)) / (mid.sum((1, 2)) + eps)
+    _, t_l, t_r, _ = jax.lax.while_loop(cond, body, (0, t0, t0, jnp.zeros(t0.shape, bool)))
+    return t_l, t_r
+
+
+@_km_interval.defjvp
+def _km_interval_jvp(eps, primals, tangents):
+    w_lower, w_upper, y = primals
+    t_l, t_r = _km_interval(w_lower, w_upper, y, eps)
+    up_l, up_r = y <= t_l[..., None], y >= t_r[..., None]
+
+    def centroids(lo, hi, yy):
+        num_l, den_l, num_r, den_r = _km_sums(up_l, up_r, lo, hi, yy)
+        return num_l / (den_l + eps), num_r / (den_r + eps)
+
+    _, d_out = jax.jvp(centroids, primals, tangents)
+    return (t_l, t_r), d_out
 
 
 def _km_one(log_lo, log_hi, y_rules):

@@ -90,6 +90,35 @@ def test_karnik_mendel_ties_and_batch_dims():
     np.testing.assert_allclose(np.ravel(one), [1.5, 1.5], rtol=1e-6)
 
 
+def test_karnik_mendel_many_rules_chunks_and_gradient(x64):
+    """37 rules (padded to lane blocks) and 600 samples (several loop chunks) against the
+    classical iterative KM, and the custom JVP against central differences."""
+    rng = np.random.default_rng(2)
+    n, R = 600, 37
+    lo = rng.uniform(0.01, 1, (n, R))
+    hi = lo + rng.uniform(0, 1, (n, R))
+    y = rng.normal(size=(n, R))
+    y[:50, 5:10] = y[:50, :1]  # repeated outputs
+    y_l, y_r = karnik_mendel(jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(y))
+    it_l, it_r = ref.karnik_mendel_iterative(lo, hi, y)
+    np.testing.assert_allclose(np.c_[y_l, y_r], np.c_[it_l, it_r], rtol=1e-12, atol=1e-12)
+    f32 = karnik_mendel(*(jnp.asarray(a, jnp.float32) for a in (lo, hi, y)))
+    np.testing.assert_allclose(np.stack(f32, 1), np.c_[it_l, it_r], rtol=1e-5, atol=1e-5)
+
+    args = [jnp.asarray(a[:3]) for a in (lo, hi, y)]
+    def f(lo, hi, y):
+        a, b = karnik_mendel(lo, hi, y)
+        return (a + 2 * b).sum()
+    grads = jax.grad(f, argnums=(0, 1, 2))(*args)
+    h = 1e-6
+    for k, g in enumerate(grads):
+        d = np.asarray(rng.normal(size=g.shape))
+        plus = [a + h * d if i == k else a for i, a in enumerate(args)]
+        minus = [a - h * d if i == k else a for i, a in enumerate(args)]
+        fd = (f(*plus) - f(*minus)) / (2 * h)
+        np.testing.assert_allclose(np.sum(np.asarray(g) * d), fd, rtol=1e-6, atol=1e-8)
+
+
 def test_km_degenerate_interval_is_type1_mean():
     w = jnp.array([0.2, 0.5, 0.3])
     y = jnp.array([1.0, -2.0, 4.0])
