@@ -64,6 +64,7 @@ import numpy as np
 
 from fuzzyjax.data import Trials
 from fuzzyjax.sim.config import PressingConfig, load_pressing_config
+from fuzzyjax.sim.sharding import batch_sharding
 
 with redirect_stdout(io.StringIO()):
     # mjx prints "Failed to import warp" on stdout; the JAX implementation is used either way.
@@ -409,30 +410,17 @@ def sensor_model(config: PressingConfig, ft: jax.Array, key: jax.Array) -> jax.A
     return jax.vmap(one)(jnp.arange(trials), ft)
 
 
-def _trial_sharding(size: int):
-    """Split the trial axis over all local devices when it divides evenly (else ``None``).
-
-    Trials are independent, so the jitted vmap partitions without communication; on one
-    device (or an uneven split) everything stays on the default device.
-    """
-    devices = jax.local_devices()
-    if len(devices) == 1 or size % len(devices):
-        return None
-    mesh = jax.sharding.Mesh(np.array(devices), ("trials",))
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("trials"))
-
-
 def run_batched(sim: Simulator, traj: Trajectory, material: Material, chunk_size: int | None = None,
                 progress: bool = True) -> Rollout:
     """Run all trials through ``sim.batched`` in chunks of equal size (one compilation).
 
-    Each chunk is split over the local devices when its size allows (``_trial_sharding``).
+    Each chunk is split over the local devices when its size allows (``batch_sharding``).
     The last chunk is padded with copies of its final trial, so every call has the same shape.
     A progress line per chunk goes to stderr.  Returns NumPy arrays of shape (trials, T, 3).
     """
     n = traj.depth.shape[0]
     size = min(chunk_size or sim.config.physics.chunk_size, n)
-    sharding = _trial_sharding(size)
+    sharding = batch_sharding(size)
     parts = []
     for c, lo in enumerate(range(0, n, size)):
         idx = np.minimum(np.arange(lo, lo + size), n - 1)
