@@ -206,11 +206,11 @@ class TaskGeometry(NamedTuple):
     theta_open: float
     theta_closed: float
     home_left: tuple
-    handover: tuple  # nominal block centre at the hand-over (the episode adds its jitter)
 
 
 def left_script(g: TaskGeometry, handover) -> tuple[Phase, ...]:
-    """Pick up from the start peg, lift, carry to the hand-over point, wait, let go, retreat."""
+    """Pick up from the start peg, lift, carry to ``handover`` (this episode's block centre at
+    the hand-over, (3,)), wait for the right hand to hold the block, let go, retreat."""
     off = jnp.asarray(g.hold_left)
     up = jnp.array([0.0, 0.0, 0.03])
     return (

@@ -137,7 +137,6 @@ class Scene(NamedTuple):
     geometry: TaskGeometry
     home_right: tuple
     place_tolerance: float  # hole half-width minus peg radius [m]
-    peg_top: float  # [m]
 
 
 def build_model(config: SceneConfig) -> mujoco.MjModel:
@@ -172,8 +171,8 @@ def make_scene(config: SceneConfig) -> Scene:
     geometry = TaskGeometry(hold_left=hold[0], hold_right=hold[1], rest_z=rest_z,
                             lift_z=config.lift_z, drop_z=config.drop_z,
                             theta_open=config.theta_open, theta_closed=config.theta_closed,
-                            home_left=home[0], handover=config.handover)
-    return Scene(config, m, geometry, home[1], hole - peg_radius, peg_top)
+                            home_left=home[0])
+    return Scene(config, m, geometry, home[1], hole - peg_radius)
 
 
 def draw_episodes(config: SceneConfig, key: jax.Array, n: int) -> Episode:
