@@ -1,4 +1,5 @@
-# A minutes-long run of the partner experiment on a CPU (CI uses an even smaller one).
+# A one-minute run of the partner experiment on a CPU (CI uses an even smaller one); with 8
+# demonstrations per operator the partner is much weaker (62 % success in one run, 98 % with 60).
 scene: {duration: 30.0}
 demos_per_operator: 8
 episodes: 8
