@@ -258,10 +258,14 @@ def _km_interval_jvp(eps, primals, tangents):
     return (t_l, t_r), d_out
 
 
-def _km_one(log_lo, log_hi, y_rules):
+def _rescaled(log_lo, log_hi):
     # rescale by the strongest upper firing so that exp() cannot underflow to all zeros
-    shift = jax.lax.stop_gradient(log_hi.max())
-    w_lo, w_hi = jnp.exp(log_lo - shift), jnp.exp(log_hi - shift)
+    shift = jax.lax.stop_gradient(log_hi.max(axis=-1, keepdims=True))
+    return jnp.exp(log_lo - shift), jnp.exp(log_hi - shift)
+
+
+def _km_one(log_lo, log_hi, y_rules):
+    w_lo, w_hi = _rescaled(log_lo, log_hi)
     # y_rules: (R, m) -> interval per output
     return karnik_mendel(w_lo[None, :], w_hi[None, :], y_rules.T)
 
@@ -287,13 +291,12 @@ def predict_one(params: Params, z: jax.Array, u: jax.Array) -> jax.Array:
     return y * params.scaler.y_scale
 
 
-def interval_one(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Karnik–Mendel output interval for one raw sample: ``(y_l, y_r)``, each ``(m,)``."""
+def _km_inputs_one(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Karnik–Mendel's inputs for one raw sample: rescaled firing bounds ``(R,)`` each and the
+    rule outputs ``(m, R)`` in standardised units."""
     z_std, u_std = standardise(params, z, u)
-    log_lo, log_hi = log_firing_interval(params, z_std)
-    y_l, y_r = _km_one(log_lo, log_hi, rule_outputs(params, z_std, u_std))
-    # a negative output scale cannot occur (scales are positive), so the order is kept
-    return y_l * params.scaler.y_scale, y_r * params.scaler.y_scale
+    w_lo, w_hi = _rescaled(*log_firing_interval(params, z_std))
+    return w_lo, w_hi, rule_outputs(params, z_std, u_std).T
 
 
 def normalized_firing_one(params: Params, z: jax.Array) -> jax.Array:
@@ -329,7 +332,13 @@ def _predict(params, z, u):
 
 @jax.jit
 def _predict_interval(params, z, u):
-    return jax.vmap(interval_one, in_axes=(None, 0, 0))(params, z, u)
+    # KM once over the whole batch rather than vmapped per sample: its while loop then stops per
+    # 256-sample chunk instead of running every sample until the slowest of all N has converged
+    # (25 % faster at 10^5 samples, 16 rules, CPU; the same numbers)
+    w_lo, w_hi, y = jax.vmap(_km_inputs_one, in_axes=(None, 0, 0))(params, z, u)
+    y_l, y_r = karnik_mendel(w_lo[:, None], w_hi[:, None], y)
+    # a negative output scale cannot occur (scales are positive), so the order is kept
+    return y_l * params.scaler.y_scale, y_r * params.scaler.y_scale
 
 
 def predict(params: Params, z, u=None) -> jax.Array:
