@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import sys
-import time
 from typing import NamedTuple
 
 import jax
@@ -53,7 +51,7 @@ from .sim.peg_transfer import (
     make_scene,
     scripted_right,
 )
-from .sim.sharding import batch_sharding
+from .sim.sharding import run_in_chunks
 
 N_FEATURES = 8
 GRIP_FEATURES = 7  # x without the partner's own opening
@@ -187,26 +185,12 @@ def run_episodes(runner, episodes: Episode, left_styles, right_arg, keys, chunk_
                  label: str = "episodes", right_batched: bool = True) -> Record:
     """Run ``runner`` (from :func:`episode_runner`) over all episodes in equal chunks (one
     compilation; the last chunk padded with copies of its final episode), each chunk split over
-    the local devices when its size allows (:func:`batch_sharding`).  NumPy ``Record``."""
-    n = keys.shape[0]
-    size = min(chunk_size, n)
-    sharding = batch_sharding(size)
-    parts = []
-    for c, lo in enumerate(range(0, n, size)):
-        idx = np.minimum(np.arange(lo, lo + size), n - 1)
-        take = lambda tree, idx=idx: jax.tree.map(lambda a: a[idx], tree)
-        tic = time.perf_counter()
-        batch = (take(episodes), take(left_styles), keys[idx])
-        if sharding is not None:
-            batch = jax.device_put(batch, sharding)
-        arg = take(right_arg) if right_batched else right_arg
-        if right_batched and sharding is not None:
-            arg = jax.device_put(arg, sharding)
-        out = runner(batch[0], batch[1], arg, batch[2])
-        parts.append(jax.tree.map(lambda a, k=lo: np.asarray(a)[: n - k], out))
-        print(f"{label}: chunk {c + 1}/{-(-n // size)} ({min(size, n - lo)} episodes) "
-              f"{time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
-    return jax.tree.map(lambda *a: np.concatenate(a), *parts)
+    the local devices when its size allows (:func:`fuzzyjax.sim.sharding.run_in_chunks`).  NumPy ``Record``."""
+    if right_batched:
+        return run_in_chunks(runner, (episodes, left_styles, right_arg, keys), chunk_size, label=label,
+                             unit="episodes")
+    return run_in_chunks(lambda e, s, k: runner(e, s, right_arg, k), (episodes, left_styles, keys),
+                         chunk_size, label=label, unit="episodes")
 
 
 def episode_runner(scene: Scene, kind: str, config: PartnerConfig):

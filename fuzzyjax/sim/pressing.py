@@ -50,8 +50,6 @@ import copy
 import functools
 import json
 import io
-import sys
-import time
 import xml.etree.ElementTree as ET
 from contextlib import redirect_stdout
 from importlib import resources
@@ -64,7 +62,7 @@ import numpy as np
 
 from fuzzyjax.data import Trials
 from fuzzyjax.sim.config import PressingConfig, load_pressing_config
-from fuzzyjax.sim.sharding import batch_sharding
+from fuzzyjax.sim.sharding import run_in_chunks
 
 with redirect_stdout(io.StringIO()):
     # mjx prints "Failed to import warp" on stdout; the JAX implementation is used either way.
@@ -414,27 +412,11 @@ def run_batched(sim: Simulator, traj: Trajectory, material: Material, chunk_size
                 progress: bool = True) -> Rollout:
     """Run all trials through ``sim.batched`` in chunks of equal size (one compilation).
 
-    Each chunk is split over the local devices when its size allows (``batch_sharding``).
-    The last chunk is padded with copies of its final trial, so every call has the same shape.
-    A progress line per chunk goes to stderr.  Returns NumPy arrays of shape (trials, T, 3).
+    Each chunk is split over the local devices when its size allows; the last one is padded
+    (:func:`fuzzyjax.sim.sharding.run_in_chunks`).  Returns NumPy arrays of shape (trials, T, 3).
     """
-    n = traj.depth.shape[0]
-    size = min(chunk_size or sim.config.physics.chunk_size, n)
-    sharding = batch_sharding(size)
-    parts = []
-    for c, lo in enumerate(range(0, n, size)):
-        idx = np.minimum(np.arange(lo, lo + size), n - 1)
-        tic = time.perf_counter()
-        chunk = jax.tree.map(lambda a: a[idx], (traj, material))
-        if sharding is not None:
-            chunk = jax.device_put(chunk, sharding)
-        out = sim.batched(*chunk)
-        out = jax.tree.map(lambda a: np.asarray(a)[: n - lo], out)
-        parts.append(out)
-        if progress:
-            print(f"simulate: chunk {c + 1}/{-(-n // size)} ({min(size, n - lo)} trials) "
-                  f"{time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
-    return jax.tree.map(lambda *a: np.concatenate(a), *parts)
+    return run_in_chunks(sim.batched, (traj, material), chunk_size or sim.config.physics.chunk_size,
+                         label="simulate", unit="trials", progress=progress)
 
 
 def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = None,

@@ -1,6 +1,11 @@
-"""How the simulators split a batch of independent trials or episodes over the local devices."""
+"""How the simulators run a batch of independent trials or episodes: in equal chunks (one
+compilation), each chunk split over the local devices."""
 
 from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
 
 import jax
 import numpy as np
@@ -17,3 +22,26 @@ def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
         return None
     mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def run_in_chunks(fn: Callable, batched: tuple, chunk_size: int, *, label: str, unit: str,
+                  progress: bool = True):
+    """``fn(*batched)`` over the leading axis of every leaf of ``batched``, in chunks of
+    ``chunk_size`` (the last one padded with copies of the final item, so every call has the same
+    shape), each chunk sharded by :func:`batch_sharding`; a progress line per chunk on stderr.
+    Returns ``fn``'s output pytree as NumPy arrays concatenated over all items."""
+    n = jax.tree.leaves(batched)[0].shape[0]
+    size = min(chunk_size, n)
+    sharding = batch_sharding(size)
+    parts = []
+    for c, lo in enumerate(range(0, n, size)):
+        idx = np.minimum(np.arange(lo, lo + size), n - 1)
+        tic = time.perf_counter()
+        chunk = jax.tree.map(lambda a, idx=idx: a[idx], batched)
+        if sharding is not None:
+            chunk = jax.device_put(chunk, sharding)
+        parts.append(jax.tree.map(lambda a, k=lo: np.asarray(a)[: n - k], fn(*chunk)))
+        if progress:
+            print(f"{label}: chunk {c + 1}/{-(-n // size)} ({min(size, n - lo)} {unit}) "
+                  f"{time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
+    return jax.tree.map(lambda *a: np.concatenate(a), *parts)
