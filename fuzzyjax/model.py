@@ -325,13 +325,20 @@ def check_inputs(params: Params, z, u=None, name_z: str = "z", name_u: str = "u"
     return z.astype(dtype), u.astype(dtype)
 
 
-@jax.jit
-def _predict(params, z, u):
+def predict_batch(params: Params, z: jax.Array, u: jax.Array) -> jax.Array:
+    """Model output for raw ``z: (N, d)``, ``u: (N, q)``, unchecked and traceable: ``(N, m)``.
+
+    What :func:`predict`, the training loss and the sweep evaluate. The ``"km"`` reducer runs KM
+    once over the batch (:func:`interval_batch`) instead of per sample under ``vmap``.
+    """
+    if params.type_reduction == "km":
+        lower, upper = interval_batch(params, z, u)
+        return 0.5 * (lower + upper)
     return jax.vmap(predict_one, in_axes=(None, 0, 0))(params, z, u)
 
 
-@jax.jit
-def _predict_interval(params, z, u):
+def interval_batch(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Karnik–Mendel interval ``(lower, upper)``, each ``(N, m)``, unchecked and traceable."""
     # KM once over the whole batch rather than vmapped per sample: its while loop then stops per
     # 256-sample chunk instead of running every sample until the slowest of all N has converged
     # (25 % faster at 10^5 samples, 16 rules, CPU; the same numbers)
@@ -339,6 +346,10 @@ def _predict_interval(params, z, u):
     y_l, y_r = karnik_mendel(w_lo[:, None], w_hi[:, None], y)
     # a negative output scale cannot occur (scales are positive), so the order is kept
     return y_l * params.scaler.y_scale, y_r * params.scaler.y_scale
+
+
+_predict = jax.jit(predict_batch)
+_predict_interval = jax.jit(interval_batch)
 
 
 def predict(params: Params, z, u=None) -> jax.Array:

@@ -29,7 +29,7 @@ from . import memory, metrics
 from .baselines import ModelSpec
 from .config import check_size
 from .fit import fit_rules, sample_centres
-from .model import Params, predict_one
+from .model import Params, predict_batch
 
 POINTS = "points"  # the mesh axis the sweep points are split over
 
@@ -127,10 +127,16 @@ def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, chunk_siz
     u = u[:, spec.columns((u.shape[1] - 1) // 3)]
 
     def samples(p, z, u):
-        if chunk_size is None:  # all samples in one vmap
-            return jax.vmap(predict_one, in_axes=(None, 0, 0))(p, z, u)
-        # lax.map vmaps chunk_size samples per step (and the remainder in one more step)
-        return jax.lax.map(lambda zu: predict_one(p, *zu), (z, u), batch_size=chunk_size)
+        if chunk_size is None or chunk_size >= z.shape[0]:  # all samples at once
+            return predict_batch(p, z, u)
+        # chunk_size samples per step, the remainder in one more call (as lax.map's batch_size,
+        # but each step sees its chunk as a batch, which the KM reducer needs)
+        n_full = z.shape[0] // chunk_size * chunk_size
+        chunks = tuple(a[:n_full].reshape(-1, chunk_size, a.shape[1]) for a in (z, u))
+        parts = [jax.lax.map(lambda zu: predict_batch(p, *zu), chunks).reshape(n_full, -1)]
+        if n_full < z.shape[0]:
+            parts.append(predict_batch(p, z[n_full:], u[n_full:]))
+        return jnp.concatenate(parts)
 
     def block(params, z, u):
         return jax.lax.map(lambda p: samples(p, z, u), params, batch_size=batch_size)

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import optax
 
 from .config import FinetuneConfig
-from .model import Params, Scaler, predict_one
+from .model import Params, Scaler, predict_batch
 
 
 class Batch(NamedTuple):
@@ -73,7 +73,7 @@ def make_optimizer(cfg: FinetuneConfig, params: Params) -> optax.GradientTransfo
 
 def loss(params: Params, z, u, y, w, cfg: FinetuneConfig) -> jax.Array:
     """Weighted mean loss over samples and outputs, residuals in units of the output scale."""
-    pred = jax.vmap(predict_one, in_axes=(None, 0, 0))(params, z, u)
+    pred = predict_batch(params, z, u)
     r = (pred - y) / params.scaler.y_scale
     per = 0.5 * jnp.square(r) if cfg.loss == "mse" else optax.losses.huber_loss(r, delta=cfg.huber_delta)
     return jnp.sum(w[:, None] * per) / (jnp.sum(w) * y.shape[1] + 1e-12)

@@ -136,6 +136,20 @@ def test_prediction_lies_inside_km_interval():
         assert np.all(lo <= hi)
 
 
+def test_km_predict_batched_equals_per_sample():
+    """``predict`` runs KM once over the batch; ``predict_one`` per sample (the partner's path)."""
+    p = random_params(jax.random.key(17), tr="km")
+    z, u = sample_inputs(jax.random.key(18), n=300, scale=2.0)
+    per_sample = np.stack([model.predict_one(p, z[i], u[i]) for i in range(0, 300, 37)])
+    np.testing.assert_allclose(model.predict(p, z, u)[::37], per_sample, rtol=1e-5, atol=1e-6)
+    lo, hi = model.predict_interval(p, z, u)
+    np.testing.assert_allclose(model.predict(p, z, u), 0.5 * (lo + hi), rtol=1e-6, atol=1e-6)
+    g_batch = jax.grad(lambda q: model.predict(q, z, u).sum())(p)
+    g_one = jax.grad(lambda q: jax.vmap(model.predict_one, (None, 0, 0))(q, z, u).sum())(p)
+    for a, b in zip(jax.tree_util.tree_leaves(g_batch), jax.tree_util.tree_leaves(g_one)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
 def test_far_from_all_rules_is_finite():
     """Every product of memberships underflows float32 here; log-space normalisation copes."""
     p = random_params(jax.random.key(7))
