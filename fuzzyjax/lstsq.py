@@ -78,20 +78,19 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     ``X^T W X`` squares the condition number), which also removes the floor's perturbation
     wherever the system is not singular to working precision.
     """
-    Xw = X * w[:, None]
-    A = _mm(X.T, Xw)
+    A = _mm(X.T, X * w[:, None])  # the only (N, K) temporary: the scaled X is never formed
     lam = ridge * jnp.sum(w)
     d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0) + lam) + jnp.finfo(X.dtype).tiny ** 0.25
-    Xs, Xws = X / d, Xw / d
     pen = lam / jnp.square(d)  # the penalty in scaled coordinates, (K,)
     S = A / (d[:, None] * d[None, :]) + jnp.diag(pen)
     floor = jnp.finfo(X.dtype).eps * X.shape[1] * jnp.max(jnp.diag(S)) + jnp.finfo(X.dtype).tiny
     L_inv = lower_inverse(floored_cholesky(S, floor))
     solve = lambda b: _mm(L_inv.T, _mm(L_inv, b))  # S^{-1} b = L^{-T} (L^{-1} b)
-    theta_s = solve(_mm(Xws.T, y))
+    # (X / d)^T W r = (X^T (w r)) / d and (X / d) theta_s = X (theta_s / d): (N,) temporaries
+    scaled_gradient = lambda r: _mm(X.T, w * r) / d
+    theta_s = solve(scaled_gradient(y))
     for _ in range(refine):
-        grad = _mm(Xws.T, y - _mm(Xs, theta_s)) - pen * theta_s
-        theta_s = theta_s + solve(grad)
+        theta_s = theta_s + solve(scaled_gradient(y - _mm(X, theta_s / d)) - pen * theta_s)
     return theta_s / d
 
 
