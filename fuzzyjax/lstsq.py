@@ -94,12 +94,33 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     return theta_s / d
 
 
+def _sortable_bits(x: jax.Array) -> jax.Array:
+    # floats -> unsigned ints of the same order: flip every bit of a negative, the sign bit of the rest
+    bits = {4: jnp.uint32, 8: jnp.uint64}[x.dtype.itemsize]
+    u = jax.lax.bitcast_convert_type(x, bits)
+    sign = jnp.array(1, bits) << (8 * x.dtype.itemsize - 1)
+    return jnp.where(u & sign, ~u, u | sign)
+
+
 def weighted_median(x: jax.Array, w: jax.Array) -> jax.Array:
-    """Weighted median of ``x: (N,)`` with weights ``w: (N,) >= 0`` (lower median)."""
-    order = jnp.argsort(x)
-    cw = jnp.cumsum(w[order])
-    k = jnp.searchsorted(cw, 0.5 * cw[-1])
-    return x[order][jnp.minimum(k, x.shape[0] - 1)]
+    """Weighted median of ``x: (N,)`` with weights ``w: (N,) >= 0`` (lower median): the smallest
+    ``x_i`` whose weight together with that of all smaller values reaches half the total.
+
+    Found by bisection on the floats' bit patterns (32 masked sums in float32, 64 in float64),
+    exact, without a sort: XLA:CPU sorts with a scalar comparator, 50x slower here (0.099 vs
+    0.002 s for 18 vectors of 29 850 residuals, the IRLS step of the paper-size fit).
+    """
+    key = _sortable_bits(x)
+    half = 0.5 * jnp.sum(w)
+
+    def step(_, bounds):  # the answer's key stays in [lo, hi]
+        lo, hi = bounds
+        mid = lo + (hi - lo) // 2
+        enough = jnp.sum(jnp.where(key <= mid, w, 0.0)) >= half
+        return jnp.where(enough, lo, mid + 1), jnp.where(enough, mid, hi)
+
+    _, hi = jax.lax.fori_loop(0, 8 * x.dtype.itemsize, step, (key.min(), key.max()))
+    return jnp.max(jnp.where(key <= hi, x, -jnp.inf))
 
 
 def huber_weights(r: jax.Array, scale: jax.Array, delta: float) -> jax.Array:

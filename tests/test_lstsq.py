@@ -1,3 +1,4 @@
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -70,6 +71,31 @@ def test_weighted_median_matches_numpy():
     w = np.zeros(101)
     w[:11] = 1.0  # only the first 11 count
     assert float(lstsq.weighted_median(jnp.asarray(x), jnp.asarray(w))) == pytest.approx(np.median(x[:11]), rel=1e-6)
+
+
+def _numpy_weighted_median(x, w):
+    order = np.argsort(x, kind="stable")
+    cw = np.cumsum(w[order])
+    return x[order][min(np.searchsorted(cw, 0.5 * cw[-1]), len(x) - 1)]
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_weighted_median_bisection_matches_sort(dtype):
+    """Negative and positive values, -0.0, ties, zero weights, all-zero weights, under vmap."""
+    rng = np.random.default_rng(7)
+    with jax.enable_x64(dtype == "float64"):
+        x = rng.normal(scale=3.0, size=(40, 257)).astype(dtype)
+        x[:, :20] = np.round(x[:, :20])  # ties
+        x[:, 20] = -0.0
+        w = (rng.uniform(size=x.shape) * (rng.uniform(size=x.shape) < 0.3)).astype(dtype)
+        w[0] = 0.0
+        w[1] = 0.0
+        w[1, 5] = 1.0  # a single weighted sample
+        want = np.array([_numpy_weighted_median(a, b) for a, b in zip(x, w)])
+        got = jax.jit(jax.vmap(lstsq.weighted_median))(jnp.asarray(x), jnp.asarray(w))
+        assert got.dtype == dtype
+        np.testing.assert_array_equal(np.asarray(got), want)
+        assert float(got[1]) == x[1, 5] and float(got[0]) == x[0].min()
 
 
 def test_local_and_global_modes_match_numpy(x64):
