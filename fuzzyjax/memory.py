@@ -6,9 +6,9 @@ monomials of degree ``<= degree`` in ``d`` variables, ``K = P q`` regressors per
 outputs, ``s`` bytes per float (4 for float32).
 
 **One fit point** (:func:`fuzzyjax.fit_rules` as a sweep runs it) peaks in the robust least
-squares, where every system of :func:`fuzzyjax.lstsq.ridge_solve` holds three ``(N, k)``
-arrays — the weighted, scaled and weighted-scaled regressors ``Xw, Xs, Xws`` — and three
-``(k, k)`` ones — the normal matrix, its Cholesky factor and that factor's inverse. In
+squares, where every system of :func:`fuzzyjax.lstsq.ridge_solve` holds one ``(N, k)``
+array — the weighted regressors ``X w`` of its Gram matrix — and three ``(k, k)`` ones — the
+normal matrix, its Cholesky factor and that factor's inverse. In
 ``"local"`` mode there are ``R m`` systems of ``k = K`` unknowns; in ``"global"`` mode ``m``
 systems of ``k = R K`` plus the joint regressors ``(N, R K)`` once. Without Huber IRLS
 (``robust=False``) the weights do not depend on the output, so the ``(N, k)`` arrays are
@@ -16,7 +16,7 @@ shared by the ``m`` outputs. Beside them live :data:`FIT_SAMPLE_ARRAYS` copies o
 per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper membership terms
 ``(N, R, d)`` (clustering, the firing, fine-tuning's full-sample validation loss)::
 
-    fit_point_bytes = s (3 S N k + 3 S k^2 + [global] N R K + 2 N (K + R + 2 R d))
+    fit_point_bytes = s (S N k + 3 S k^2 + [global] N R K + 2 N (K + R + 2 R d))
     S = R m (local) or m (global),  k = K (local) or R K (global),  S -> S / m if not robust
 
 **One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
@@ -26,7 +26,7 @@ instead), the regressor ``(K,)``, the rule outputs ``(R, m)`` and the output ``(
 
     predict_sample_bytes = s (2d + 1 + 2R + K + R m + m)      (gauss_mean: R d for 2d + 1 + 2R)
 
-The three arrays per system and the two copies of the per-sample terms are what XLA:CPU's
+The arrays per system and the two copies of the per-sample terms are what XLA:CPU's
 buffer assignment showed: ``jax.jit(...).lower(...).compile().memory_analysis()`` of the
 sweep's fit and prediction programs (``docs/performance.md``, "Memory model", has the table of
 model against compiled bytes; ``tests/test_memory.py`` keeps it within :data:`STATED_FACTOR`).
@@ -41,7 +41,8 @@ import jax
 
 from .polynomial import n_monomials
 
-FIT_SYSTEM_ARRAYS = 3  # (N, k) and (k, k) arrays per LS system (Xw, Xs, Xws; S, L, L^-1)
+FIT_SYSTEM_ROWS = 1  # (N, k) arrays per LS system (X w)
+FIT_SYSTEM_SQUARES = 3  # (k, k) arrays per LS system (S, L, L^-1)
 FIT_SAMPLE_ARRAYS = 2  # copies of the per-sample terms (features, firing, memberships) live at once
 STATED_FACTOR = 2.0  # tests: compiled temp bytes / model bytes within [1 / factor, factor]
 CPU_FRACTION = 0.5  # of the host's available RAM a sweep may plan with (shared with everything else)
@@ -60,7 +61,8 @@ def fit_point_bytes(n_samples: int, n_rules: int, n_premise: int, n_signal: int,
     k_rule = regressors(n_premise, n_signal, degree)
     systems, k = (r * m, k_rule) if ls_mode == "local" else (m, r * k_rule)
     weighted = systems if robust else systems // m  # IRLS weights differ per output
-    ls = FIT_SYSTEM_ARRAYS * (weighted * n * k + systems * k * k) + (0 if ls_mode == "local" else n * k)
+    ls = (FIT_SYSTEM_ROWS * weighted * n * k + FIT_SYSTEM_SQUARES * systems * k * k
+          + (0 if ls_mode == "local" else n * k))
     per_sample = FIT_SAMPLE_ARRAYS * n * (k_rule + r + 2 * r * n_premise)
     return itemsize * (ls + per_sample)
 
