@@ -1,19 +1,21 @@
 """Speed benchmarks of fuzzyjax against a NumPy and a pyit2fls reference, in one run.
 
     python -m benchmarks [--size tiny|small|full] [--only inference,km,lstsq,epoch,sweep,sim]
-                         [--out results/bench/<backend>.csv]
+                         [--out results/bench/<backend>.csv] [--profile DIR]
 
 Prints one table row per workload and size as it finishes (progress on stderr) and writes all
 rows to CSV (columns: :data:`benchmarks.table.COLUMNS`). What each workload measures:
 :mod:`benchmarks.workloads`, :mod:`benchmarks.end_to_end`; how: :mod:`benchmarks.measure`.
 ``tiny`` is the CI smoke size (seconds), ``small`` minutes on a laptop CPU, ``full`` the sizes of
 issue 6 (N up to 10^7, 100× the paper's data set, the whole few-shot sweep, 16384 simulated trials;
-sizes that do not fit in memory become rows with a note).
+sizes that do not fit in memory become rows with a note). ``--profile DIR`` records a JAX-profiler
+trace per workload and prints its hottest XLA operations (:mod:`benchmarks.profile`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
 import sys
@@ -28,6 +30,8 @@ def parse_args(argv):
     parser.add_argument("--only", default=",".join(WORKLOADS),
                         help=f"comma-separated subset of {','.join(WORKLOADS)} (default: all)")
     parser.add_argument("--out", help="CSV path (default: results/bench/<backend>_<size>.csv)")
+    parser.add_argument("--profile", metavar="DIR",
+                        help="write a JAX-profiler trace per workload to DIR/<workload> and print its hottest ops")
     args = parser.parse_args(argv)
     args.only = [w.strip() for w in args.only.split(",") if w.strip()]
     unknown = sorted(set(args.only) - set(WORKLOADS))
@@ -51,7 +55,7 @@ def main(argv=None) -> list[dict]:
     args = parse_args(argv)
     import jax
 
-    from benchmarks import end_to_end, table, workloads
+    from benchmarks import end_to_end, profile, table, workloads
 
     size = workloads.SIZES[args.size]
     run = {"inference": workloads.inference, "km": workloads.km, "lstsq": workloads.lstsq_init,
@@ -65,11 +69,16 @@ def main(argv=None) -> list[dict]:
             continue
         tic = time.perf_counter()
         print(f"[{name}] running ...", file=sys.stderr, flush=True)
-        for row in run[name](size):
-            rows.append(row)
-            print(table.format_row(row), flush=True)
-            table.write_csv(out, rows)  # after every row: a long run that dies keeps what it measured
+        trace_dir = os.path.join(args.profile, name) if args.profile else None
+        with profile.trace(trace_dir) if trace_dir else contextlib.nullcontext():
+            for row in run[name](size):
+                rows.append(row)
+                print(table.format_row(row), flush=True)
+                table.write_csv(out, rows)  # after every row: a long run that dies keeps what it measured
         print(f"[{name}] done in {time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
+        if trace_dir:
+            print(f"[{name}] profile in {trace_dir}; hottest XLA operations (inclusive):\n"
+                  + profile.format_hottest(profile.hottest(trace_dir)), flush=True)
     print(f"wrote {out} ({len(rows)} rows); load average at the end "
           f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
     return rows

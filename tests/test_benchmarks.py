@@ -44,6 +44,27 @@ def test_only_rejects_unknown_workload():
     assert proc.returncode == 2 and "nope" in proc.stderr
 
 
+def test_profile_finds_the_dominant_op(tmp_path):
+    """A traced program with one big matmul and a small add: the matmul tops the table."""
+    import jax
+    import jax.numpy as jnp
+
+    from benchmarks import profile
+
+    a = jnp.ones((1024, 1024))
+    f = jax.jit(lambda a: (a @ a @ a @ a).sum() + 1.0)
+    f(a).block_until_ready()
+    with profile.trace(tmp_path):
+        for _ in range(3):
+            f(a).block_until_ready()
+    rows = profile.hottest(tmp_path, top=3)
+    assert rows and all(ms > 0 and n >= 1 for _, _, ms, n in rows)
+    assert rows[0][1].startswith("dot") or "fusion" in rows[0][1]
+    assert "hlo_module" in profile.format_hottest(rows)
+    with pytest.raises(FileNotFoundError, match="--profile"):
+        profile.hottest(tmp_path / "empty")
+
+
 def test_pyit2fls_tsk_agrees_with_fuzzyjax_km(x64):
     """pyit2fls' IT2 TSK with KM type reduction, built from the same memberships, rules and
     consequents, gives fuzzyjax's ``type_reduction="km"`` output and KM interval (float64)."""

@@ -1,0 +1,51 @@
+"""JAX-profiler traces of the benchmark workloads and the XLA operations that take their time.
+
+    python -m benchmarks --size small --only lstsq,sweep --profile results/profile
+
+writes one trace per workload under ``<dir>/<workload>/plugins/profile/<run>/`` (``*.xplane.pb``
+for TensorBoard / XProf, ``*.trace.json.gz`` for https://ui.perfetto.dev) and prints the
+operations with the most time: every trace event that XLA tags with the HLO module and
+instruction it ran (``args.hlo_module``, ``args.hlo_op``: thunks on the CPU, kernels on the
+GPU), its durations summed over the workload. Times are inclusive: a ``while`` loop's row holds
+the fusions it ran, which also have rows of their own. Compilation and the Python side are in
+the trace but not in the table.
+"""
+
+from __future__ import annotations
+
+import collections
+import gzip
+import json
+from pathlib import Path
+
+import jax
+
+
+def trace(out_dir: str | Path):
+    """Context manager: the JAX profiler's trace of the block, written to ``out_dir``."""
+    return jax.profiler.trace(str(out_dir), create_perfetto_trace=True)
+
+
+def hottest(out_dir: str | Path, top: int = 10) -> list[tuple[str, str, float, int]]:
+    """``(hlo_module, hlo_op, total_ms, calls)`` of the ``top`` operations with the most time in
+    the newest trace under ``out_dir``, most first."""
+    traces = sorted(Path(out_dir).glob("plugins/profile/*/*.trace.json.gz"))
+    if not traces:
+        raise FileNotFoundError(f"--profile: no *.trace.json.gz under {out_dir}/plugins/profile")
+    with gzip.open(traces[-1]) as f:
+        events = json.load(f)["traceEvents"]
+    total, calls = collections.Counter(), collections.Counter()
+    for e in events:
+        args = e.get("args") or {}
+        if e.get("ph") == "X" and "hlo_op" in args:
+            key = (args.get("hlo_module", "?"), args["hlo_op"])
+            total[key] += e.get("dur", 0)
+            calls[key] += 1
+    return [(mod, op, us / 1e3, calls[(mod, op)]) for (mod, op), us in total.most_common(top)]
+
+
+def format_hottest(rows: list[tuple[str, str, float, int]]) -> str:
+    """The table printed after a profiled workload."""
+    lines = [f"{'ms':>10}  {'calls':>6}  hlo_module / hlo_op"]
+    lines += [f"{ms:10.1f}  {n:6d}  {mod} / {op}" for mod, op, ms, n in rows]
+    return "\n".join(lines)
