@@ -16,14 +16,21 @@ from __future__ import annotations
 import collections
 import gzip
 import json
+import sys
 from pathlib import Path
 
 import jax
 
+_TRACE_EVENT_CAP = 1_000_000  # events the XPlane -> JSON conversion keeps
+
 
 def trace(out_dir: str | Path):
     """Context manager: the JAX profiler's trace of the block, written to ``out_dir``."""
-    return jax.profiler.trace(str(out_dir), create_perfetto_trace=True)
+    options = jax.profiler.ProfileOptions()
+    # the Python tracer's frames would fill the JSON trace's 10^6 events within seconds,
+    # leaving the XLA events of a longer workload out of the table
+    options.python_tracer_level = 0
+    return jax.profiler.trace(str(out_dir), create_perfetto_trace=True, profiler_options=options)
 
 
 def hottest(out_dir: str | Path, top: int = 10) -> list[tuple[str, str, float, int]]:
@@ -34,6 +41,9 @@ def hottest(out_dir: str | Path, top: int = 10) -> list[tuple[str, str, float, i
         raise FileNotFoundError(f"--profile: no *.trace.json.gz under {out_dir}/plugins/profile")
     with gzip.open(traces[-1]) as f:
         events = json.load(f)["traceEvents"]
+    if len(events) >= _TRACE_EVENT_CAP:
+        print(f"profile: {traces[-1]} holds the converter's cap of {_TRACE_EVENT_CAP} events; later ones "
+              "are missing from the table (the *.xplane.pb beside it has them all)", file=sys.stderr)
     total, calls = collections.Counter(), collections.Counter()
     for e in events:
         args = e.get("args") or {}
