@@ -7,7 +7,9 @@ for TensorBoard / XProf, ``*.trace.json.gz`` for https://ui.perfetto.dev) and pr
 operations with the most time: every trace event that XLA tags with the HLO module and
 instruction it ran (``args.hlo_module``, ``args.hlo_op``: thunks on the CPU, kernels on the
 GPU), its durations summed over the workload. Times are inclusive: a ``while`` loop's row holds
-the fusions it ran, which also have rows of their own. Compilation and the Python side are in
+the fusions it ran, which also have rows of their own. Programs of the same name (one jitted
+function compiled for several shapes or static arguments, e.g. the sweep's fit of each model)
+share their rows: profile one model (``--only`` and a config) to tell them apart. Compilation and the Python side are in
 the trace but not in the table.
 """
 
