@@ -22,9 +22,11 @@ per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper member
 **One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
 quadratic premise features ``[z², z, 1]`` ``(2d + 1,)`` and the lower and upper log firing
 ``(2R,)`` (for ``gauss_mean``, whose firing is not one matmul, the membership terms ``(R, d)``
-instead), the regressor ``(K,)``, the rule outputs ``(R, m)`` and the output ``(m,)``::
+instead), the consequent's temporary ``C`` (the regressor, ``K``, when ``P <= R m``, else the
+monomials and their contraction with ``Theta``, ``P + R m q``: :func:`fuzzyjax.model.rule_outputs`),
+the rule outputs ``(R, m)`` and the output ``(m,)``::
 
-    predict_sample_bytes = s (2d + 1 + 2R + K + R m + m)      (gauss_mean: R d for 2d + 1 + 2R)
+    predict_sample_bytes = s (2d + 1 + 2R + C + R m + m)      (gauss_mean: R d for 2d + 1 + 2R)
 
 The arrays per system and the two copies of the per-sample terms are what XLA:CPU's
 buffer assignment showed: ``jax.jit(...).lower(...).compile().memory_analysis()`` of the
@@ -70,9 +72,10 @@ def fit_point_bytes(n_samples: int, n_rules: int, n_premise: int, n_signal: int,
 def predict_sample_bytes(n_rules: int, n_premise: int, n_signal: int, n_outputs: int, degree: int,
                          itemsize: int = 4, membership: str = "gauss_std") -> int:
     """Device bytes of one predicted sample of one point (module docstring)."""
-    k = regressors(n_premise, n_signal, degree)
+    p, rm = n_monomials(n_premise, degree), n_rules * n_outputs
+    consequent = p * n_signal if p <= rm else p + rm * n_signal
     firing = n_rules * n_premise if membership == "gauss_mean" else 2 * n_premise + 1 + 2 * n_rules
-    return itemsize * (firing + k + n_rules * n_outputs + n_outputs)
+    return itemsize * (firing + consequent + rm + n_outputs)
 
 
 def free_bytes(device: jax.Device, sharing: int = 1) -> int:

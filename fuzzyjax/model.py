@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from . import membership
-from .polynomial import consequent_features, n_monomials
+from .polynomial import consequent_features, n_monomials, poly_features
 
 TYPE_REDUCTIONS = ("b_weighted", "nie_tan", "km")
 
@@ -277,10 +277,21 @@ def standardise(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, 
 
 
 def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Array:
-    """Consequent of every rule for one standardised sample: ``(R, m)`` in standardised units."""
-    phi = consequent_features(z_std, u_std, params.degree)
+    """Consequent of every rule for one standardised sample: ``(R, m)`` in standardised units.
+
+    ``Theta (poly(z) ⊗ u)`` in whichever order has the smaller temporary (the same products):
+    the ``P q`` regressors when there are at most ``R m`` monomials (degree 0–1), else the
+    monomials contracted first, ``R m q`` per sample (degree 3 in 9 variables: 480 instead of
+    2200 at 16 rules, which is what lets 10^6 samples fit a CPU's memory).
+    """
     # full float32 products: the GPU default (TF32) loses three digits against the references
-    return jnp.matmul(params.theta, phi, precision=jax.lax.Precision.HIGHEST)
+    hi = jax.lax.Precision.HIGHEST
+    n_rules, n_out, _ = params.theta.shape
+    mono = poly_features(z_std, params.degree)
+    if mono.shape[0] <= n_rules * n_out:
+        return jnp.matmul(params.theta, consequent_features(z_std, u_std, params.degree), precision=hi)
+    theta = params.theta.reshape(n_rules, n_out, mono.shape[0], u_std.shape[0])
+    return jnp.matmul(jnp.einsum("rmpq,p->rmq", theta, mono, precision=hi), u_std, precision=hi)
 
 
 def predict_one(params: Params, z: jax.Array, u: jax.Array) -> jax.Array:

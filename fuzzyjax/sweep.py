@@ -129,14 +129,14 @@ def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, chunk_siz
     def samples(p, z, u):
         if chunk_size is None or chunk_size >= z.shape[0]:  # all samples at once
             return predict_batch(p, z, u)
-        # chunk_size samples per step, the remainder in one more call (as lax.map's batch_size,
-        # but each step sees its chunk as a batch, which the KM reducer needs)
-        n_full = z.shape[0] // chunk_size * chunk_size
-        chunks = tuple(a[:n_full].reshape(-1, chunk_size, a.shape[1]) for a in (z, u))
-        parts = [jax.lax.map(lambda zu: predict_batch(p, *zu), chunks).reshape(n_full, -1)]
-        if n_full < z.shape[0]:
-            parts.append(predict_batch(p, z[n_full:], u[n_full:]))
-        return jnp.concatenate(parts)
+        # chunk_size samples per step, the last chunk padded with zero rows (finite outputs,
+        # dropped): one loop body, so one chunk's temporaries (a separate remainder call had
+        # its own, twice the memory); each step sees its chunk as a batch, as KM needs
+        n = z.shape[0]
+        n_chunks = -(-n // chunk_size)
+        chunks = tuple(jnp.pad(a, ((0, n_chunks * chunk_size - n), (0, 0))).reshape(n_chunks, chunk_size, -1)
+                       for a in (z, u))
+        return jax.lax.map(lambda zu: predict_batch(p, *zu), chunks).reshape(n_chunks * chunk_size, -1)[:n]
 
     def block(params, z, u):
         return jax.lax.map(lambda p: samples(p, z, u), params, batch_size=batch_size)

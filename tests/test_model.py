@@ -150,6 +150,21 @@ def test_km_predict_batched_equals_per_sample():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.parametrize(("R", "degree"), [(4, 1), (4, 2), (1, 3), (8, 0)])
+def test_rule_outputs_both_orders_equal_the_regressor_form(x64, R, degree):
+    """Monomials contracted first (P > R m) or the P q regressors formed (P <= R m): both are
+    ``Theta @ (poly(z) ⊗ u)``, values and gradients."""
+    from fuzzyjax.polynomial import consequent_features
+    p = random_params(jax.random.key(19), R=R, degree=degree)
+    z, u = sample_inputs(jax.random.key(20), n=5)
+    direct = lambda q, z, u: jnp.einsum("rmk,k->rm", q.theta, consequent_features(z, u, degree))
+    for i in range(5):
+        np.testing.assert_allclose(model.rule_outputs(p, z[i], u[i]), direct(p, z[i], u[i]), rtol=1e-12, atol=1e-12)
+    g = jax.grad(lambda q: jax.vmap(model.rule_outputs, (None, 0, 0))(q, z, u).sum())(p).theta
+    g_direct = jax.grad(lambda q: jax.vmap(direct, (None, 0, 0))(q, z, u).sum())(p).theta
+    np.testing.assert_allclose(g, g_direct, rtol=1e-12, atol=1e-12)
+
+
 def test_far_from_all_rules_is_finite():
     """Every product of memberships underflows float32 here; log-space normalisation copes."""
     p = random_params(jax.random.key(7))
