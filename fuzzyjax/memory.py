@@ -22,7 +22,7 @@ per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper member
 **One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
 quadratic premise features ``[z², z, 1]`` ``(2d + 1,)`` and the lower and upper log firing
 ``(2R,)`` (for ``gauss_mean``, whose firing is not one matmul, the membership terms ``(R, d)``
-instead), the consequent's temporary ``C`` (the regressor, ``K``, when ``P <= R m``, else the
+instead), the consequent's temporary ``C`` (the regressor, ``K``, when ``P <= 2 R m``, else the
 monomials and their contraction with ``Theta``, ``P + R m q``: :func:`fuzzyjax.model.rule_outputs`),
 the rule outputs ``(R, m)`` and the output ``(m,)``::
 
@@ -73,7 +73,7 @@ def predict_sample_bytes(n_rules: int, n_premise: int, n_signal: int, n_outputs:
                          itemsize: int = 4, membership: str = "gauss_std") -> int:
     """Device bytes of one predicted sample of one point (module docstring)."""
     p, rm = n_monomials(n_premise, degree), n_rules * n_outputs
-    consequent = p * n_signal if p <= rm else p + rm * n_signal
+    consequent = p * n_signal if p <= 2 * rm else p + rm * n_signal
     firing = n_rules * n_premise if membership == "gauss_mean" else 2 * n_premise + 1 + 2 * n_rules
     return itemsize * (firing + consequent + rm + n_outputs)
 

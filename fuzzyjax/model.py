@@ -280,15 +280,17 @@ def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Arra
     """Consequent of every rule for one standardised sample: ``(R, m)`` in standardised units.
 
     ``Theta (poly(z) ⊗ u)`` in whichever order has the smaller temporary (the same products):
-    the ``P q`` regressors when there are at most ``R m`` monomials (degree 0–1), else the
-    monomials contracted first, ``R m q`` per sample (degree 3 in 9 variables: 480 instead of
-    2200 at 16 rules, which is what lets 10^6 samples fit a CPU's memory).
+    the ``P q`` regressors when there are at most ``2 R m`` monomials, else the monomials
+    contracted first, ``R m q`` per sample (degree 3 in 9 variables at 16 rules: 480 instead of
+    2200, which lets 10^6 samples fit a CPU's memory). The factor 2: XLA:CPU keeps about two
+    ``R m q`` buffers per sample; at degree 2 (``P = 55``, 16 rules) the contraction needed
+    3.9 GB at 10^6 samples against 2.5 GB for the regressors.
     """
     # full float32 products: the GPU default (TF32) loses three digits against the references
     hi = jax.lax.Precision.HIGHEST
     n_rules, n_out, _ = params.theta.shape
     mono = poly_features(z_std, params.degree)
-    if mono.shape[0] <= n_rules * n_out:
+    if mono.shape[0] <= 2 * n_rules * n_out:
         return jnp.matmul(params.theta, consequent_features(z_std, u_std, params.degree), precision=hi)
     theta = params.theta.reshape(n_rules, n_out, mono.shape[0], u_std.shape[0])
     return jnp.matmul(jnp.einsum("rmpq,p->rmq", theta, mono, precision=hi), u_std, precision=hi)

@@ -150,9 +150,9 @@ def test_km_predict_batched_equals_per_sample():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize(("R", "degree"), [(4, 1), (4, 2), (1, 3), (8, 0)])
+@pytest.mark.parametrize(("R", "degree"), [(4, 1), (4, 2), (1, 2), (1, 3), (8, 0)])
 def test_rule_outputs_both_orders_equal_the_regressor_form(x64, R, degree):
-    """Monomials contracted first (P > R m) or the P q regressors formed (P <= R m): both are
+    """Monomials contracted first (P > 2 R m) or the P q regressors formed (P <= 2 R m): both are
     ``Theta @ (poly(z) ⊗ u)``, values and gradients."""
     from fuzzyjax.polynomial import consequent_features
     p = random_params(jax.random.key(19), R=R, degree=degree)
