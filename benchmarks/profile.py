@@ -9,8 +9,8 @@ instruction it ran (``args.hlo_module``, ``args.hlo_op``: thunks on the CPU, ker
 GPU), its durations summed over the workload. Times are inclusive: a ``while`` loop's row holds
 the fusions it ran, which also have rows of their own. Programs of the same name (one jitted
 function compiled for several shapes or static arguments, e.g. the sweep's fit of each model)
-share their rows: profile one model (``--only`` and a config) to tell them apart. Compilation and the Python side are in
-the trace but not in the table.
+share their rows: profile one model (``--only`` and a config) to tell them apart. Compilation
+and the Python side are in the trace but not in the table.
 """
 
 from __future__ import annotations

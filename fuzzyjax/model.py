@@ -289,10 +289,11 @@ def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Arra
     # full float32 products: the GPU default (TF32) loses three digits against the references
     hi = jax.lax.Precision.HIGHEST
     n_rules, n_out, _ = params.theta.shape
-    mono = poly_features(z_std, params.degree)
-    if mono.shape[0] <= 2 * n_rules * n_out:
+    n_mono = n_monomials(z_std.shape[-1], params.degree)
+    if n_mono <= 2 * n_rules * n_out:
         return jnp.matmul(params.theta, consequent_features(z_std, u_std, params.degree), precision=hi)
-    theta = params.theta.reshape(n_rules, n_out, mono.shape[0], u_std.shape[0])
+    theta = params.theta.reshape(n_rules, n_out, n_mono, u_std.shape[-1])
+    mono = poly_features(z_std, params.degree)
     return jnp.matmul(jnp.einsum("rmpq,p->rmq", theta, mono, precision=hi), u_std, precision=hi)
 
 
