@@ -82,12 +82,14 @@ def test_defaults_identify_a_nonlinear_spring_damper():
     assert nrmse(fuzzyjax.predict(params, z[~tr], u[~tr]), force[~tr]) < 0.05
 
 
-def test_finetuning_improves_or_keeps_validation_error():
+@pytest.mark.parametrize("type_reduction", ["b_weighted", "km"])
+def test_finetuning_improves_or_keeps_validation_error(type_reduction):
+    """Also through the batched Karnik–Mendel reducer (its custom JVP inside the training loss)."""
     x, y = smooth_problem(800, 3)
     y = y + 0.05 * np.random.default_rng(4).normal(size=y.shape)
     val = np.zeros(len(y))
     val[600:] = 1.0
-    cfg = FitConfig(finetune=FinetuneConfig(epochs=200))
+    cfg = FitConfig(model=ModelConfig(type_reduction=type_reduction), finetune=FinetuneConfig(epochs=200))
     params, info = fuzzyjax.fit(x, y, config=cfg, weights=1 - val, val_weights=val, key=0, return_info=True)
     mse = lambda p: float(np.mean((np.asarray(fuzzyjax.predict(p, x[600:]))[:, 0] - y[600:]) ** 2))  # noqa: E731
     assert mse(params) <= mse(info.ls_params) * (1 + 1e-6)
@@ -105,10 +107,12 @@ def test_zero_weights_equal_fitting_the_subset():
     np.testing.assert_allclose(fuzzyjax.predict(a, xt), fuzzyjax.predict(b, xt), rtol=1e-3, atol=1e-4)
 
 
-def test_vmap_over_weights_and_keys_equals_separate_fits():
+@pytest.mark.parametrize("type_reduction", ["b_weighted", "km"])
+def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
     x, y = smooth_problem(400, 8)
     z, yy, u, _, _ = fuzzyjax.fit.__globals__["check_data"](x, y)
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=4), finetune=FinetuneConfig(epochs=20))
+    cfg = FitConfig(clustering=ClusteringConfig(n_rules=4), model=ModelConfig(type_reduction=type_reduction),
+                    finetune=FinetuneConfig(epochs=20))
     rng = np.random.default_rng(9)
     W = jnp.asarray((rng.uniform(size=(3, 400)) < 0.6).astype(np.float32))
     keys = jax.random.split(jax.random.key(0), 3)
