@@ -153,7 +153,7 @@ _REDUCERS: dict[str, Callable] = {"b_weighted": _b_weighted, "nie_tan": _nie_tan
 
 
 _KM_LANES = 8  # rules per lane block of the masked sums (one AVX2 vector of float32)
-_KM_CHUNK = 256  # samples per KM while loop
+_KM_CHUNK_VALUES = 16384  # rule values per CPU chunk: 64 KiB per float32 array, the chunk's arrays stay in L2
 
 
 def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: float = 1e-30):
@@ -175,8 +175,9 @@ def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: flo
     and 10^6 samples). Two layout choices, both measured on CPU (docs/performance.md): the rules
     are reduced as ``(R / 8, 8)`` blocks, first over the blocks with 8 lanes kept (XLA:CPU emits
     that as AVX2 vector adds; the flat reduction over the minor rule axis came out scalar, 2x
-    slower at 64 rules), and the samples go through the while loop in chunks of 256 (data in
-    cache, and each chunk stops at its own slowest sample). Gradients: a custom JVP with the
+    slower at 64 rules), and on CPU the samples go through the while loop in chunks of 16384 / R
+    (a chunk's arrays stay in cache, and each chunk stops at its own slowest sample; on GPU all
+    samples run in one loop). Gradients: a custom JVP with the
     final switch sets held fixed (piecewise the same function).
     """
     dtype = jnp.result_type(w_lower, w_upper, y)
@@ -195,19 +196,37 @@ def _km_sums(upper_l, upper_r, w_lower, w_upper, y):
 def _km_interval(w_lower, w_upper, y, eps):
     batch, n_rules = y.shape[:-1], y.shape[-1]
     flat = [a.reshape(-1, n_rules) for a in (w_lower, w_upper, y)]
-    n = flat[0].shape[0]
-    chunk = min(_KM_CHUNK, n)
-    n_chunks = -(-n // chunk)
-    # zero-weight padding (rules to a multiple of the lanes, samples to whole chunks) adds 0 to
-    # every sum; an all-padding sample stops at its first step
-    pad_r = -n_rules % _KM_LANES
-    flat = [jnp.pad(a, ((0, n_chunks * chunk - n), (0, pad_r))) for a in flat]
-    blocks = [a.reshape(n_chunks, chunk, (n_rules + pad_r) // _KM_LANES, _KM_LANES) for a in flat]
-    if n_chunks == 1:
-        t_l, t_r = _km_loop(*(a[0] for a in blocks), n_rules, eps)
-    else:
-        t_l, t_r = jax.lax.map(lambda a: _km_loop(*a, n_rules, eps), blocks)
-    return t_l.reshape(-1)[:n].reshape(batch), t_r.reshape(-1)[:n].reshape(batch)
+    # CPU: cache-sized chunks one after another; GPU: all samples in one loop (a loop over
+    # small chunks would run them one at a time on the device)
+    t_l, t_r = jax.lax.platform_dependent(*flat, cpu=partial(_km_chunked, eps=eps),
+                                          default=partial(_km_whole, eps=eps))
+    return t_l.reshape(batch), t_r.reshape(batch)
+
+
+def _lane_blocks(a):
+    # (n, R) -> (n, ceil(R / lanes), lanes); zero-weight padding rules add 0 to every sum
+    return jnp.pad(a, ((0, 0), (0, -a.shape[1] % _KM_LANES))).reshape(a.shape[0], -1, _KM_LANES)
+
+
+def _km_whole(lo, hi, y, eps):
+    return _km_loop(*map(_lane_blocks, (lo, hi, y)), y.shape[1], eps)
+
+
+def _km_chunked(lo, hi, y, eps):
+    n, n_rules = y.shape
+    chunk = min(n, max(1, _KM_CHUNK_VALUES // (-(-n_rules // _KM_LANES) * _KM_LANES)))
+
+    def body(i, out):
+        # the last chunk is shifted back to end at n (its overlap is computed twice, to the
+        # same values): slicing the inputs in place, where padding the sample axis copied them
+        # all (+30 ns per sample at 16 rules, +110 ns at 64, 10^6 samples on CPU)
+        start = jnp.minimum(i * chunk, n - chunk)
+        blk = [_lane_blocks(jax.lax.dynamic_slice_in_dim(a, start, chunk)) for a in (lo, hi, y)]
+        return tuple(jax.lax.dynamic_update_slice_in_dim(o, t, start, 0)
+                     for o, t in zip(out, _km_loop(*blk, n_rules, eps)))
+
+    empty = jnp.zeros(n, y.dtype)
+    return jax.lax.fori_loop(0, -(-n // chunk), body, (empty, empty)) if n else (empty, empty)
 
 
 def _km_loop(lo, hi, y, n_rules, eps):

@@ -119,6 +119,21 @@ def test_karnik_mendel_many_rules_chunks_and_gradient(x64):
         np.testing.assert_allclose(np.sum(np.asarray(g) * d), fd, rtol=1e-6, atol=1e-8)
 
 
+def test_karnik_mendel_cpu_chunks_equal_one_loop_and_vmap():
+    """The CPU path (chunks of 16384 / R samples, the last one shifted back to overlap) gives
+    bitwise the GPU path's single loop over all samples, also under vmap and for no samples."""
+    rng = np.random.default_rng(3)
+    lo = rng.uniform(0.01, 1, (2, 1000, 20)).astype(np.float32)  # 24 padded rules: chunks of 682
+    hi = lo + rng.uniform(0, 1, lo.shape).astype(np.float32)
+    y = rng.normal(size=lo.shape).astype(np.float32)
+    whole = jax.jit(lambda *a: model._km_whole(*a, 1e-30))
+    chunked = jax.jit(jax.vmap(karnik_mendel))(lo, hi, y)
+    for k in range(2):
+        np.testing.assert_array_equal(np.stack([c[k] for c in chunked]), np.stack(whole(lo[k], hi[k], y[k])))
+    empty = karnik_mendel(*(jnp.zeros((0, 5)),) * 3)
+    assert [e.shape for e in empty] == [(0,), (0,)]
+
+
 def test_km_degenerate_interval_is_type1_mean():
     w = jnp.array([0.2, 0.5, 0.3])
     y = jnp.array([1.0, -2.0, 4.0])
