@@ -177,8 +177,8 @@ def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: flo
     that as AVX2 vector adds; the flat reduction over the minor rule axis came out scalar, 2x
     slower at 64 rules), and on CPU the samples go through the while loop in chunks of 16384 / R
     (a chunk's arrays stay in cache, and each chunk stops at its own slowest sample; on GPU all
-    samples run in one loop). Gradients: a custom JVP with the
-    final switch sets held fixed (piecewise the same function).
+    samples run in one loop). Gradients: a custom JVP with the final switch sets held fixed
+    (piecewise the same function).
     """
     dtype = jnp.result_type(w_lower, w_upper, y)
     w_lower, w_upper, y = (a.astype(dtype) for a in jnp.broadcast_arrays(w_lower, w_upper, y))
@@ -221,9 +221,8 @@ def _km_chunked(lo, hi, y, eps):
         # same values): slicing the inputs in place, where padding the sample axis copied them
         # all (+30 ns per sample at 16 rules, +110 ns at 64, 10^6 samples on CPU)
         start = jnp.minimum(i * chunk, n - chunk)
-        blk = [_lane_blocks(jax.lax.dynamic_slice_in_dim(a, start, chunk)) for a in (lo, hi, y)]
-        return tuple(jax.lax.dynamic_update_slice_in_dim(o, t, start, 0)
-                     for o, t in zip(out, _km_loop(*blk, n_rules, eps)))
+        ends = _km_whole(*(jax.lax.dynamic_slice_in_dim(a, start, chunk) for a in (lo, hi, y)), eps)
+        return tuple(jax.lax.dynamic_update_slice_in_dim(o, t, start, 0) for o, t in zip(out, ends))
 
     empty = jnp.zeros(n, y.dtype)
     return jax.lax.fori_loop(0, -(-n // chunk), body, (empty, empty)) if n else (empty, empty)
