@@ -21,7 +21,7 @@ from . import clustering, lstsq
 from .config import FinetuneConfig, FitConfig
 from .model import Params, Scaler, init_params, normalized_firing_one
 from .polynomial import consequent_features, n_monomials
-from .train import Batch, TrainState, finetune
+from .train import Batch, TrainState, finetune, stopping_weights
 
 
 class FitInfo(NamedTuple):
@@ -98,17 +98,27 @@ def split_validation(weights, val_weights, key, cfg: FinetuneConfig):
             jnp.where(use_split, jnp.where(held, weights, 0.0), val_weights))
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig) -> tuple[Params, FitInfo]:
+def fit_weights(weights, val_weights, key, config: FitConfig) -> tuple[jax.Array, jax.Array]:
+    """The training and validation weights ``(N,)`` that :func:`fit_rules` with the same
+    ``key`` fine-tunes on and stops early by (:func:`split_validation` with its key)."""
+    return split_validation(weights, val_weights, jax.random.split(key)[0], config.finetune)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "stop_rows"))
+def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
+              stop_rows: int | None = None) -> tuple[Params, FitInfo]:
     """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
 
     ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)``; ``weights, val_weights: (N,)`` training and
     validation sample weights (validation ones may be all zero: then a random
     ``finetune.val_fraction`` of the training weight is held out); ``centres0: (R, d)``
     standardised initial centres from :func:`initial_centres`. Returns ``(params, info)``.
+    ``stop_rows`` (static): at least the number of rows with a nonzero early-stopping weight
+    (:func:`fuzzyjax.train.stopping_weights` of :func:`fit_weights`), so that early stopping's
+    loss runs over that many gathered rows (a sweep's points share one bound); ``None``: all.
     """
     c, mc, lc, fc = config.clustering, config.model, config.lstsq, config.finetune
-    k_val, k_train = jax.random.split(key)
+    k_train = jax.random.split(key)[1]
     all_w = weights + val_weights
     scaler = fit_scaler(z, u, y, all_w)
     z_std = (z - scaler.z_mean) / scaler.z_scale
@@ -121,7 +131,7 @@ def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig) -
     else:
         sigma, unc = spread, c.uncertainty * spread
 
-    train_w, val_w = split_validation(weights, val_weights, k_val, fc)
+    train_w, val_w = fit_weights(weights, val_weights, key, config)
 
     k = n_monomials(z.shape[1], mc.degree) * u.shape[1]
     theta0 = jnp.zeros((centres.shape[0], y.shape[1], k), z.dtype)
@@ -136,7 +146,11 @@ def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig) -
     info = dict(effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params)
     if fc.epochs == 0:
         return ls_params, FitInfo(train_state=None, **info)
-    state = finetune(ls_params, Batch(z, u, y, train_w, val_w), k_train, fc)
+    batch = Batch(z, u, y, train_w, val_w)
+    if stop_rows is not None:
+        batch = batch._replace(stop_rows=jnp.nonzero(stopping_weights(train_w, val_w) > 0, size=stop_rows,
+                                                     fill_value=z.shape[0])[0])
+    state = finetune(ls_params, batch, k_train, fc)
     return state.best_params, FitInfo(train_state=state, **info)
 
 

@@ -28,8 +28,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from . import memory, metrics
 from .baselines import ModelSpec
 from .config import check_size
-from .fit import fit_rules, sample_centres
+from .fit import fit_rules, fit_weights, sample_centres
 from .model import Params, predict_batch
+from .train import stopping_weights
 
 POINTS = "points"  # the mesh axis the sweep points are split over
 
@@ -104,17 +105,43 @@ def _over_points(body, mesh: Mesh | None, n_sharded: int):
     return wrapped
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "mesh"))
-def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size, mesh) -> Params:
+_STOP_ROWS_STEP = 256  # the gathered validation rows are rounded up to this: fewer distinct programs
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _stop_counts(weights, val_weights, keys, config):
+    def count(w, vw, key):
+        return jnp.sum(stopping_weights(*fit_weights(w, vw, jax.random.split(key)[1], config)) > 0)
+
+    return jax.vmap(count)(weights, val_weights, keys)
+
+
+def _stop_rows(spec: ModelSpec, weights, val_weights, keys) -> int | None:
+    """``fit_rules``' static ``stop_rows`` for these points (``(P, N)`` weights, ``(P,)`` keys,
+    as ``_fit_points`` derives each fit's key): the most early-stopping rows of any point,
+    rounded up; ``None`` (all rows) without fine-tuning or when that is all rows anyway.
+
+    Early stopping's loss is the sweep's hot spot on CPU (docs/performance.md): each epoch it
+    predicted all ``N`` rows of every point though a point's validation rows are 0.2–18 % of
+    them."""
+    if spec.config.finetune.epochs == 0:
+        return None
+    most = int(np.max(_stop_counts(weights, val_weights, keys, spec.config)))
+    rows = -(-max(most, 1) // _STOP_ROWS_STEP) * _STOP_ROWS_STEP
+    return None if rows >= weights.shape[1] else rows
+
+
+@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "mesh", "stop_rows"))
+def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size, mesh, stop_rows=None) -> Params:
     n_rules = spec.config.clustering.n_rules
     u = u[:, spec.columns((u.shape[1] - 1) // 3)]
 
     def block(weights, val_weights, keys, z, y, u):
         def one(args):
             w, vw, key = args
-            k_init, k_fit = jax.random.split(key)
+            k_init, k_fit = jax.random.split(key)  # as _stop_counts
             centres0 = sample_centres(z, w, n_rules, k_init)
-            params, _ = fit_rules(z, y, u, w, vw, centres0, k_fit, spec.config)
+            params, _ = fit_rules(z, y, u, w, vw, centres0, k_fit, spec.config, stop_rows)
             return params
 
         return jax.lax.map(one, (weights, val_weights, keys), batch_size=batch_size)
@@ -209,9 +236,11 @@ def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size="a
     n = weights.shape[0]
     batch_size, _ = _plan(spec, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
     idx = _pad_index(n, mesh)
-    sharded = [_place(a[idx], mesh, PartitionSpec(POINTS)) for a in (weights, val_weights, keys)]
+    points = [a[idx] for a in (weights, val_weights, keys)]
+    stop_rows = _stop_rows(spec, *points)
+    sharded = [_place(a, mesh, PartitionSpec(POINTS)) for a in points]
     data = [_place(a, mesh, PartitionSpec()) for a in (z, y, u)]
-    params = _fit_points(spec, *data, *sharded, batch_size=batch_size, mesh=mesh)
+    params = _fit_points(spec, *data, *sharded, batch_size=batch_size, mesh=mesh, stop_rows=stop_rows)
     return params if len(idx) == n else jax.tree.map(lambda a: a[:n], params)
 
 
@@ -282,11 +311,13 @@ def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, 
     masks, val, keys = masks[idx], val[idx], keys[idx]
     # (P, trials * T): a sample counts if its trial does
     weights, val_weights = np.repeat(masks - val, t, axis=1), np.repeat(val, t, axis=1)
+    stop_rows = _stop_rows(spec, weights, val_weights, keys)
     rows = PartitionSpec(POINTS)
     weights, val_weights, keys, test = (_place(a, mesh, rows) for a in (weights, val_weights, keys, 1.0 - masks))
     zf, uf, yf, y_test = (_place(a, mesh, PartitionSpec())
                           for a in (flat(z), flat(u), flat(y_train), np.asarray(y_test)))
-    params = _fit_points(spec, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh)
+    params = _fit_points(spec, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh,
+                         stop_rows=stop_rows)
     pred = _predict_points(spec, params, zf, uf, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
     level_values = np.unique(levels)
     level_masks = _place(np.stack([np.asarray(levels == k, np.float32) for k in level_values]), mesh, PartitionSpec())

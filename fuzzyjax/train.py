@@ -21,13 +21,19 @@ from .model import Params, Scaler, predict_batch
 
 
 class Batch(NamedTuple):
-    """Training data: ``z (N, d)``, ``u (N, q)``, ``y (N, m)``, sample weights ``train_w, val_w (N,)``."""
+    """Training data: ``z (N, d)``, ``u (N, q)``, ``y (N, m)``, sample weights ``train_w, val_w (N,)``.
+
+    ``stop_rows (V,)``: optional indices of every row with a nonzero :func:`stopping_weights`
+    (padded with ``N``); early stopping's loss then runs over these ``V`` rows instead of all
+    ``N`` (the same loss: only zero-weight rows are left out).
+    """
 
     z: jax.Array
     u: jax.Array
     y: jax.Array
     train_w: jax.Array
     val_w: jax.Array
+    stop_rows: jax.Array | None = None
 
 
 class TrainState(NamedTuple):
@@ -95,11 +101,21 @@ def init_state(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig
     )
 
 
+def stopping_weights(train_w, val_w) -> jax.Array:
+    """The sample weights ``(N,)`` of early stopping's loss: ``val_w``, or the training weights
+    where there are no validation samples."""
+    return jnp.where(jnp.sum(val_w) > 0, val_w, train_w)
+
+
 def _val_loss(params, batch, cfg):
-    # no validation samples: early stopping falls back to the training loss
-    has_val = jnp.sum(batch.val_w) > 0
-    w = jnp.where(has_val, batch.val_w, batch.train_w)
-    return loss(params, batch.z, batch.u, batch.y, w, cfg)
+    w = stopping_weights(batch.train_w, batch.val_w)
+    if batch.stop_rows is None:
+        return loss(params, batch.z, batch.u, batch.y, w, cfg)
+    # a sweep point's validation rows are a few % of the data set's: gather them (the padding
+    # index N clips to a real row and gets weight 0)
+    rows = lambda a: jnp.take(a, batch.stop_rows, axis=0, mode="clip")  # noqa: E731
+    return loss(params, rows(batch.z), rows(batch.u), rows(batch.y),
+                jnp.take(w, batch.stop_rows, mode="fill", fill_value=0), cfg)
 
 
 def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig) -> TrainState:

@@ -126,6 +126,33 @@ def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
             np.testing.assert_allclose(a, b[i], rtol=2e-3, atol=2e-4)
 
 
+@pytest.mark.parametrize("case", ["random split", "validation set", "training loss"])
+def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
+    """``stop_rows`` = the sweep's count of early-stopping rows gives the same fine-tuning as the
+    loss over all rows (float64: the same sums up to rounding); one row fewer drops a row."""
+    from fuzzyjax.sweep import _stop_counts
+
+    x, y = smooth_problem(400, 8)
+    z, yy, u, _, _ = fuzzyjax.fit.__globals__["check_data"](x, y)
+    rng = np.random.default_rng(11)
+    w = jnp.asarray((rng.uniform(size=400) < 0.6).astype(np.float64))
+    vw = jnp.zeros(400)
+    if case == "validation set":
+        vw = jnp.where(w > 0, 0.0, jnp.asarray(rng.uniform(size=400) < 0.3, jnp.float64))
+    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), finetune=FinetuneConfig(
+        epochs=15, patience=4, val_fraction=0.0 if case == "training loss" else 0.2))
+    key = jax.random.key(4)
+    count = int(_stop_counts(w[None], vw[None], key[None], cfg)[0])
+    expected = {"random split": (40, 140), "validation set": (30, 80), "training loss": (200, 280)}[case]
+    assert expected[0] < count < expected[1]
+    centres0 = jnp.asarray(fuzzyjax.initial_centres(z, jnp.ones(400), cfg, jax.random.key(1)))
+    k_fit = jax.random.split(key)[1]  # as the sweep derives a fit's key
+    hist = {rows: np.asarray(fuzzyjax.fit_rules(z, yy, u, w, vw, centres0, k_fit, cfg, rows)[1].train_state.history)
+            for rows in (None, count, count - 1)}
+    np.testing.assert_allclose(hist[count], hist[None], rtol=1e-12)
+    assert np.nanmax(np.abs(hist[count - 1][:, 1] - hist[None][:, 1])) > 1e-9
+
+
 def test_deterministic_from_seed_and_no_recompile():
     x, y = smooth_problem(300, 10)
     cfg = FitConfig(finetune=FinetuneConfig(epochs=10))
