@@ -7,6 +7,16 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _drop_compiled_programs():
+    """Free each test module's compiled programs when it ends: XLA:CPU maps memory for every
+    program it compiles and the jit caches keep them all, so that the whole suite in one
+    process reached Linux's default ``vm.max_map_count`` (65530 mappings), where the next
+    compilation segfaulted (measured: ~63 000 mappings when ``test_train`` crashed)."""
+    yield
+    jax.clear_caches()
+
+
 @pytest.fixture
 def x64():
     """Run a test in float64 (the verification switch)."""
