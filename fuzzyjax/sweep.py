@@ -108,10 +108,15 @@ def _over_points(body, mesh: Mesh | None, n_sharded: int):
 _STOP_ROWS_STEP = 256  # the gathered validation rows are rounded up to this: fewer distinct programs
 
 
+def _point_keys(key):
+    """A sweep point's ``(k_init, k_fit)``: the initial centres' key and ``fit_rules``' key."""
+    return jax.random.split(key)
+
+
 @functools.partial(jax.jit, static_argnames=("config",))
 def _stop_counts(weights, val_weights, keys, config):
     def count(w, vw, key):
-        return jnp.sum(stopping_weights(*fit_weights(w, vw, jax.random.split(key)[1], config)) > 0)
+        return jnp.sum(stopping_weights(*fit_weights(w, vw, _point_keys(key)[1], config)) > 0)
 
     return jax.vmap(count)(weights, val_weights, keys)
 
@@ -139,7 +144,7 @@ def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size
     def block(weights, val_weights, keys, z, y, u):
         def one(args):
             w, vw, key = args
-            k_init, k_fit = jax.random.split(key)  # as _stop_counts
+            k_init, k_fit = _point_keys(key)
             centres0 = sample_centres(z, w, n_rules, k_init)
             params, _ = fit_rules(z, y, u, w, vw, centres0, k_fit, spec.config, stop_rows)
             return params

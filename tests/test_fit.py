@@ -130,7 +130,7 @@ def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
 def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
     """``stop_rows`` = the sweep's count of early-stopping rows gives the same fine-tuning as the
     loss over all rows (float64: the same sums up to rounding); one row fewer drops a row."""
-    from fuzzyjax.sweep import _stop_counts
+    from fuzzyjax.sweep import _point_keys, _stop_counts
 
     x, y = smooth_problem(400, 8)
     z, yy, u, _, _ = fuzzyjax.fit.__globals__["check_data"](x, y)
@@ -146,7 +146,7 @@ def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
     expected = {"random split": (40, 140), "validation set": (30, 80), "training loss": (200, 280)}[case]
     assert expected[0] < count < expected[1]
     centres0 = jnp.asarray(fuzzyjax.initial_centres(z, jnp.ones(400), cfg, jax.random.key(1)))
-    k_fit = jax.random.split(key)[1]  # as the sweep derives a fit's key
+    k_fit = _point_keys(key)[1]
     hist = {rows: np.asarray(fuzzyjax.fit_rules(z, yy, u, w, vw, centres0, k_fit, cfg, rows)[1].train_state.history)
             for rows in (None, count, count - 1)}
     np.testing.assert_allclose(hist[count], hist[None], rtol=1e-12)
