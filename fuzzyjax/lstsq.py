@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 LS_MODES = ("local", "global")
 _MAD_TO_SIGMA = 1.4826  # MAD of a standard normal is 1/1.4826
+GRAM_CHUNK = 8192  # rows of X^T W X summed at a time: bounds the (rows, K) temporary of every system
 
 
 def _mm(a, b):
@@ -60,6 +61,28 @@ def lower_inverse(L: jax.Array) -> jax.Array:
     return jax.lax.fori_loop(0, k, row, jnp.zeros_like(L))
 
 
+def weighted_gram(X: jax.Array, w: jax.Array, chunk: int) -> jax.Array:
+    """``X^T diag(w) X: (K, K)`` of ``X: (N, K)``, ``w: (N,)``, summed ``chunk`` rows at a time.
+
+    The weighted copy ``X w`` is the only ``(rows, K)`` temporary of a least-squares system,
+    and a vmapped fit holds one per system (rules x outputs x sweep points), so it is formed one
+    chunk at a time. The last chunk ends at row ``N`` and overlaps the one before it; the
+    overlapped rows get weight 0 there (no padded copy of ``X``).
+    """
+    n = X.shape[0]
+    if n <= chunk:
+        return _mm(X.T, X * w[:, None])
+    rows = jnp.arange(chunk)
+
+    def add(i, A):
+        start = jnp.minimum(i * chunk, n - chunk)
+        Xc = jax.lax.dynamic_slice_in_dim(X, start, chunk)
+        wc = jnp.where(start + rows >= i * chunk, jax.lax.dynamic_slice_in_dim(w, start, chunk), 0.0)
+        return A + _mm(Xc.T, Xc * wc[:, None])
+
+    return jax.lax.fori_loop(0, -(-n // chunk), add, jnp.zeros((X.shape[1],) * 2, X.dtype))
+
+
 def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: int = 2) -> jax.Array:
     """Minimise ``sum_i w_i (y_i - X_i theta)^2 + ridge * sum_i w_i * |theta|^2``.
 
@@ -78,7 +101,7 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge: float, refine: 
     ``X^T W X`` squares the condition number), which also removes the floor's perturbation
     wherever the system is not singular to working precision.
     """
-    A = _mm(X.T, X * w[:, None])  # the only (N, K) temporary: the scaled X is never formed
+    A = weighted_gram(X, w, GRAM_CHUNK)  # the scaled X is never formed
     lam = ridge * jnp.sum(w)
     d = jnp.sqrt(jnp.clip(jnp.diag(A), 0.0) + lam) + jnp.finfo(X.dtype).tiny ** 0.25
     pen = lam / jnp.square(d)  # the penalty in scaled coordinates, (K,)

@@ -6,18 +6,22 @@ monomials of degree ``<= degree`` in ``d`` variables, ``K = P q`` regressors per
 outputs, ``s`` bytes per float (4 for float32).
 
 **One fit point** (:func:`fuzzyjax.fit_rules` as a sweep runs it) peaks in the robust least
-squares, where every system of :func:`fuzzyjax.lstsq.ridge_solve` holds one ``(N, k)``
-array — the weighted regressors ``X w`` of its Gram matrix — and three ``(k, k)`` ones — the
+squares, where every system of :func:`fuzzyjax.lstsq.ridge_solve` holds one ``(n_c, k)``
+array — a chunk of ``n_c = min(N, GRAM_CHUNK)`` weighted regressor rows ``X w`` of its Gram
+matrix (:func:`fuzzyjax.lstsq.weighted_gram`) — and three ``(k, k)`` ones — the
 normal matrix, its Cholesky factor and that factor's inverse. In
 ``"local"`` mode there are ``R m`` systems of ``k = K`` unknowns; in ``"global"`` mode ``m``
-systems of ``k = R K`` plus the joint regressors ``(N, R K)`` once. Without Huber IRLS
-(``robust=False``) the weights do not depend on the output, so the ``(N, k)`` arrays are
+systems of ``k = R K``. The regressor matrix the systems share, ``(N, k)``, is held
+:data:`FIT_REGRESSOR_COPIES` times more (local: once; global: the joint regressors and one copy
+of them). Without Huber IRLS
+(``robust=False``) the weights do not depend on the output, so the ``(n_c, k)`` arrays are
 shared by the ``m`` outputs. Beside them live :data:`FIT_SAMPLE_ARRAYS` copies of the
 per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper membership terms
 ``(N, R, d)`` (clustering, the firing, fine-tuning's full-sample validation loss)::
 
-    fit_point_bytes = s (S N k + 3 S k^2 + [global] N R K + 2 N (K + R + 2 R d))
-    S = R m (local) or m (global),  k = K (local) or R K (global),  S -> S / m if not robust
+    fit_point_bytes = s (S n_c k + 3 S k^2 + c N k + 2 N (K + R + 2 R d))
+    S = R m (local) or m (global),  k = K (local) or R K (global),  S -> S / m if not robust,
+    c = 1 (local) or 2 (global)
 
 **One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
 quadratic premise features ``[z², z, 1]`` ``(2d + 1,)`` and the lower and upper log firing
@@ -41,10 +45,11 @@ import os
 
 import jax
 
+from .lstsq import GRAM_CHUNK
 from .polynomial import n_monomials
 
-FIT_SYSTEM_ROWS = 1  # (N, k) arrays per LS system (X w)
 FIT_SYSTEM_SQUARES = 3  # (k, k) arrays per LS system (S, L, L^-1)
+FIT_REGRESSOR_COPIES = {"local": 1, "global": 2}  # extra (N, k) regressor matrices beside the systems
 FIT_SAMPLE_ARRAYS = 2  # copies of the per-sample terms (features, firing, memberships) live at once
 STATED_FACTOR = 2.0  # tests: compiled temp bytes / model bytes within [1 / factor, factor]
 CPU_FRACTION = 0.5  # of the host's available RAM a sweep may plan with (shared with everything else)
@@ -63,8 +68,8 @@ def fit_point_bytes(n_samples: int, n_rules: int, n_premise: int, n_signal: int,
     k_rule = regressors(n_premise, n_signal, degree)
     systems, k = (r * m, k_rule) if ls_mode == "local" else (m, r * k_rule)
     weighted = systems if robust else systems // m  # IRLS weights differ per output
-    ls = (FIT_SYSTEM_ROWS * weighted * n * k + FIT_SYSTEM_SQUARES * systems * k * k
-          + (0 if ls_mode == "local" else n * k))
+    ls = (weighted * min(n, GRAM_CHUNK) * k + FIT_SYSTEM_SQUARES * systems * k * k
+          + FIT_REGRESSOR_COPIES[ls_mode] * n * k)
     per_sample = FIT_SAMPLE_ARRAYS * n * (k_rule + r + 2 * r * n_premise)
     return itemsize * (ls + per_sample)
 

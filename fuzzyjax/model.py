@@ -205,7 +205,9 @@ def _km_interval(w_lower, w_upper, y, eps):
 
 def _lane_blocks(a):
     # (n, R) -> (n, ceil(R / lanes), lanes); zero-weight padding rules add 0 to every sum
-    return jnp.pad(a, ((0, 0), (0, -a.shape[1] % _KM_LANES))).reshape(a.shape[0], -1, _KM_LANES)
+    # (no -1 in the shape: it cannot be inferred for zero samples)
+    blocks = -(-a.shape[1] // _KM_LANES)
+    return jnp.pad(a, ((0, 0), (0, -a.shape[1] % _KM_LANES))).reshape(a.shape[0], blocks, _KM_LANES)
 
 
 def _km_whole(lo, hi, y, eps):

@@ -24,6 +24,26 @@ def test_weighted_matches_numpy_on_sqrt_weighted_rows(x64):
     np.testing.assert_allclose(got, np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)[0], rtol=1e-8)
 
 
+@pytest.mark.parametrize("n", [64, 100, 193])  # one chunk; chunks of 32 ending exactly at n; an overlapped last one
+def test_weighted_gram_in_chunks_equals_numpy(x64, n):
+    rng = np.random.default_rng(7)
+    X = rng.normal(size=(n, 6))
+    W = rng.uniform(0, 2, (3, n)) * (rng.uniform(size=(3, n)) > 0.3)  # three systems, zero weights included
+    want = np.einsum("nk,sn,nl->skl", X, W, X)
+    gram = jax.vmap(lambda w: lstsq.weighted_gram(jnp.asarray(X), w, chunk=32 if n > 64 else 64))
+    np.testing.assert_allclose(jax.jit(gram)(jnp.asarray(W)), want, rtol=1e-12)
+    np.testing.assert_allclose(gram(jnp.asarray(W)), want, rtol=1e-12)
+
+
+def test_ridge_solve_with_chunked_gram_equals_one_chunk(x64, monkeypatch):
+    rng = np.random.default_rng(8)
+    X, y, w = rng.normal(size=(300, 5)), rng.normal(size=300), rng.uniform(0, 3, 300)
+    whole = lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6)
+    monkeypatch.setattr(lstsq, "GRAM_CHUNK", 64)  # ridge_solve's default: read at call time
+    np.testing.assert_allclose(lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6), whole,
+                               rtol=1e-12)
+
+
 def test_ridge_matches_closed_form(x64):
     rng = np.random.default_rng(2)
     X, y = rng.normal(size=(50, 4)), rng.normal(size=50)

@@ -130,8 +130,10 @@ def test_karnik_mendel_cpu_chunks_equal_one_loop_and_vmap():
     chunked = jax.jit(jax.vmap(karnik_mendel))(lo, hi, y)
     for k in range(2):
         np.testing.assert_array_equal(np.stack([c[k] for c in chunked]), np.stack(whole(lo[k], hi[k], y[k])))
-    empty = karnik_mendel(*(jnp.zeros((0, 5)),) * 3)
-    assert [e.shape for e in empty] == [(0,), (0,)]
+    empty = (jnp.zeros((0, 5)),) * 3
+    assert [e.shape for e in karnik_mendel(*empty)] == [(0,), (0,)]
+    # the GPU path on its own: it failed there on zero samples (a reshape with -1)
+    assert [e.shape for e in whole(*empty)] == [(0,), (0,)]
 
 
 def test_km_degenerate_interval_is_type1_mean():
