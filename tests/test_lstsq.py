@@ -39,7 +39,7 @@ def test_ridge_solve_with_chunked_gram_equals_one_chunk(x64, monkeypatch):
     rng = np.random.default_rng(8)
     X, y, w = rng.normal(size=(300, 5)), rng.normal(size=300), rng.uniform(0, 3, 300)
     whole = lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6)
-    monkeypatch.setattr(lstsq, "GRAM_CHUNK", 64)  # ridge_solve's default: read at call time
+    monkeypatch.setattr(lstsq, "GRAM_CHUNK", 64)  # ridge_solve reads it at call time
     np.testing.assert_allclose(lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6), whole,
                                rtol=1e-12)
 
