@@ -152,10 +152,11 @@ class SelectConfig:
     """Grouped K-fold cross-validation over candidate settings (:mod:`fuzzyjax.select`).
 
     Structures (membership x degree x rule count) run one after another; for each, every
-    strength (ridge x degree penalty) and every fold is one vmapped computation. An empty
-    ``memberships`` keeps the fit's membership; an empty ``n_rules`` takes the rule count from
-    subtractive clustering with each of ``radii``. No new structure starts after
-    ``max_seconds`` (the ones left are reported as skipped).
+    strength (ridge x degree penalty) and every fold is one vmapped computation, and every
+    training length of ``epochs`` (capped at ``finetune.epochs``) is read off the same fits at
+    that epoch. An empty ``memberships`` keeps the fit's membership; an empty ``n_rules`` takes
+    the rule count from subtractive clustering with each of ``radii``. No new structure starts
+    after ``max_seconds`` (the ones left are reported as skipped).
     """
 
     folds: int = 5
@@ -165,6 +166,7 @@ class SelectConfig:
     n_rules: tuple[int, ...] = ()
     ridges: tuple[float, ...] = (1e-7, 1e-5, 1e-3, 1e-1)
     degree_penalties: tuple[float, ...] = (0.0,)
+    epochs: tuple[int, ...] = (100, 300, 1000)
     max_seconds: float = 600.0
 
     def validate(self, path: str = "select") -> None:
@@ -185,6 +187,9 @@ class SelectConfig:
             for v in values:
                 _check(math.isfinite(v) and v >= 0 and (v > 0 or name != "ridges"), f"{path}.{name}",
                        f"each must be finite and {'> 0' if name == 'ridges' else '>= 0'}, got {v}")
+        _check(len(self.epochs) > 0, f"{path}.epochs", "must not be empty")
+        for e in self.epochs:
+            _check(e >= 0, f"{path}.epochs", f"each must be >= 0, got {e}")
         _check(math.isfinite(self.max_seconds) and self.max_seconds > 0, f"{path}.max_seconds",
                f"must be finite and > 0, got {self.max_seconds}")
 

@@ -132,22 +132,13 @@ def fit_weights(weights, val_weights, key, config: FitConfig) -> tuple[jax.Array
     return split_validation(weights, val_weights, jax.random.split(key)[0], config.finetune)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "stop_rows"))
-def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
-              stop_rows: int | None = None, penalty: Penalty | None = None) -> tuple[Params, FitInfo]:
-    """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
-
-    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)``; ``weights, val_weights: (N,)`` training and
-    validation sample weights (validation ones may be all zero: then a random
-    ``finetune.val_fraction`` of the training weight is held out); ``centres0: (R, d)``
-    standardised initial centres from :func:`initial_centres`. Returns ``(params, info)``.
-    ``stop_rows`` (static): at least the number of rows with a nonzero early-stopping weight
-    (:func:`fuzzyjax.train.stopping_weights` of :func:`fit_weights`), so that early stopping's
-    loss runs over that many gathered rows (a sweep's points share one bound); ``None``: all.
-    ``penalty``: the consequent penalty strengths (``None``: ``config.lstsq``'s), in the LS and
-    in the training objective.
-    """
-    c, mc, lc, fc = config.clustering, config.model, config.lstsq, config.finetune
+def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
+                  stop_rows: int | None = None, penalty: Penalty | None = None):
+    """The LS-initialised model and its training data, the stages of :func:`fit_rules` before
+    fine-tuning (same arguments). Returns ``(ls_params, batch, train_key, info)``: the model
+    after clustering and the LS of the consequents, the :class:`fuzzyjax.train.Batch` that
+    fine-tuning runs on, its key, and the :class:`FitInfo` fields known at that point."""
+    c, mc, lc = config.clustering, config.model, config.lstsq
     k_train = jax.random.split(key)[1]
     all_w = weights + val_weights
     scaler = fit_scaler(z, u, y, all_w)
@@ -176,13 +167,33 @@ def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
                                         ridge=pen, huber_delta=lc.huber_delta, iters=lc.irls_iters)
     ls_params = dataclasses.replace(params, theta=theta)
     info = dict(effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params)
-    if fc.epochs == 0:
-        return ls_params, FitInfo(train_state=None, **info)
     batch = Batch(z, u, y, train_w, val_w, penalty=pen)
     if stop_rows is not None:
         batch = batch._replace(stop_rows=jnp.nonzero(stopping_weights(train_w, val_w) > 0, size=stop_rows,
                                                      fill_value=z.shape[0])[0])
-    state = finetune(ls_params, batch, k_train, fc, lc)
+    return ls_params, batch, k_train, info
+
+
+@functools.partial(jax.jit, static_argnames=("config", "stop_rows"))
+def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
+              stop_rows: int | None = None, penalty: Penalty | None = None) -> tuple[Params, FitInfo]:
+    """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
+
+    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)``; ``weights, val_weights: (N,)`` training and
+    validation sample weights (validation ones may be all zero: then a random
+    ``finetune.val_fraction`` of the training weight is held out); ``centres0: (R, d)``
+    standardised initial centres from :func:`initial_centres`. Returns ``(params, info)``.
+    ``stop_rows`` (static): at least the number of rows with a nonzero early-stopping weight
+    (:func:`fuzzyjax.train.stopping_weights` of :func:`fit_weights`), so that early stopping's
+    loss runs over that many gathered rows (a sweep's points share one bound); ``None``: all.
+    ``penalty``: the consequent penalty strengths (``None``: ``config.lstsq``'s), in the LS and
+    in the training objective.
+    """
+    ls_params, batch, k_train, info = initial_model(z, y, u, weights, val_weights, centres0, key, config,
+                                                    stop_rows, penalty)
+    if config.finetune.epochs == 0:
+        return ls_params, FitInfo(train_state=None, **info)
+    state = finetune(ls_params, batch, k_train, config.finetune, config.lstsq)
     return state.best_params, FitInfo(train_state=state, **info)
 
 

@@ -2,15 +2,20 @@
 
 A fold holds out whole groups, assigned as scikit-learn's ``GroupKFold`` does (largest group
 first, each to the fold with the fewest samples so far; ties broken by the seed), so a
-correlated series never has its neighbours on both sides of a split. Inside every fold's
-training groups, early stopping holds out whole groups again (``finetune.val_fraction`` of
-them): no held-out sample ever steers a fit. The rule structure's starting centres come from
-the premises of all training samples (subtractive clustering never reads a target); each fold's
-fuzzy c-means, scaler, LS and training see only its own training groups.
+correlated series never has its neighbours on both sides of a split. The rule structure's
+starting centres come from the premises of all training samples (subtractive clustering never
+reads a target); each fold's fuzzy c-means, scaler, LS and training see only its own training
+groups, and no held-out sample ever steers a fit.
+
+The training length is a candidate setting like the others: fold fits train on all their
+training groups (no early-stopping hold-out, which would shrink them further and make the
+folds' models worse than the refit's) and are scored after each of ``select.epochs``. The
+winner is refitted on all the data for its number of epochs, again without a hold-out, so the
+refit is the procedure the cross-validation scored.
 
 Candidates: structures (membership x degree x rule count) run one after another; for each, all
-folds x strengths (ridge x degree penalty) are one vmapped :func:`fuzzyjax.fit_rules`.
-The score is the pooled held-out mean squared error in output units.
+folds x strengths (ridge x degree penalty) are one vmapped fit, read off at every candidate
+epoch. The score is the pooled held-out mean squared error in output units.
 """
 
 from __future__ import annotations
@@ -27,8 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import FitConfig, SelectConfig
-from .fit import Penalty, fit_rules, initial_centres
+from .fit import Penalty, initial_centres, initial_model
 from .model import predict_batch
+from .train import init_state, run_epochs
 
 log = logging.getLogger("fuzzyjax")
 
@@ -99,24 +105,39 @@ def _structures(config: FitConfig, sel: SelectConfig) -> list[dict]:
     return [{"membership": m, "degree": d, k: v} for m, d, (k, v) in itertools.product(memberships, sel.degrees, counts)]
 
 
-def _structure_config(config: FitConfig, s: dict) -> FitConfig:
+def _structure_config(config: FitConfig, s: dict, epochs: int) -> FitConfig:
     rep = dataclasses.replace
     clustering = (rep(config.clustering, n_rules=s["n_rules"]) if "n_rules" in s
                   else rep(config.clustering, n_rules=None, radius=s["radius"]))
     return rep(config, select=None, clustering=clustering,
-               model=rep(config.model, membership=s["membership"], degree=s["degree"]))
+               model=rep(config.model, membership=s["membership"], degree=s["degree"]),
+               finetune=rep(config.finetune, epochs=epochs, val_fraction=0.0))
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def _fold_predictions(z, y, u, train_w, val_w, centres0, keys, ridge, degree_penalty, config):
-    """Predictions ``(F, S, N, m)`` of all samples by the fits of ``F`` folds x ``S``
-    strengths, one vmapped :func:`fuzzyjax.fit_rules` each."""
-    def one(tw, vw, key, r, dp):
-        params, _ = fit_rules(z, y, u, tw, vw, centres0, key, config, penalty=Penalty(r, dp))
-        return predict_batch(params, z, u)
+def candidate_epochs(config: FitConfig) -> tuple[int, ...]:
+    """The training lengths a selection scores: ``select.epochs`` capped at ``finetune.epochs``."""
+    return tuple(sorted({min(e, config.finetune.epochs) for e in config.select.epochs}))
 
-    strengths = jax.vmap(one, in_axes=(None, None, None, 0, 0))
-    return jax.vmap(strengths, in_axes=(0, 0, 0, None, None))(train_w, val_w, keys, ridge, degree_penalty)
+
+@functools.partial(jax.jit, static_argnames=("config", "epochs"))
+def _fold_predictions(z, y, u, train_w, centres0, keys, ridge, degree_penalty, config, epochs):
+    """Predictions ``(E, F, S, N, m)`` of all samples by the fits of ``F`` folds x ``S``
+    strengths after each of the ``E`` ``epochs`` (ascending; ``config.finetune.epochs`` is
+    their maximum), one vmapped fit each."""
+    def one(tw, key, r, dp):
+        params, batch, k_train, _ = initial_model(z, y, u, tw, jnp.zeros_like(tw), centres0, key, config,
+                                                  penalty=Penalty(r, dp))
+        if epochs[-1] == 0:
+            return predict_batch(params, z, u)[None]
+        fc, lc = config.finetune, config.lstsq
+        state, out = init_state(params, batch, k_train, fc, lc), []
+        for e in epochs:
+            state = run_epochs(state, batch, e - state.step, fc, lc) if e > 0 else state
+            out.append(predict_batch(state.best_params if e > 0 else params, z, u))
+        return jnp.stack(out)
+
+    strengths = jax.vmap(one, in_axes=(None, None, 0, 0), out_axes=1)
+    return jax.vmap(strengths, in_axes=(0, 0, None, None), out_axes=1)(train_w, keys, ridge, degree_penalty)
 
 
 def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection:
@@ -130,19 +151,13 @@ def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection
     k_folds, k_struct, k_fit = jax.random.split(key, 3)
     seed = int(jax.random.randint(k_folds, (), 0, 2**31 - 1))
     fold = group_kfold(codes, w, sel.folds, seed)
-    train_w, val_w = [], []
-    for f in range(sel.folds):
-        tw = np.where((fold != f) & (fold >= 0), w, 0.0)
-        held = (held_out_groups(codes, tw, config.finetune.val_fraction, seed + 1 + f)
-                if config.finetune.epochs > 0 and config.finetune.val_fraction > 0 else np.zeros_like(tw, bool))
-        train_w.append(np.where(held, 0.0, tw))
-        val_w.append(np.where(held, tw, 0.0))
     dtype = z.dtype
-    train_w, val_w = (jnp.asarray(np.stack(a), dtype) for a in (train_w, val_w))
+    train_w = jnp.asarray(np.stack([np.where((fold != f) & (fold >= 0), w, 0.0) for f in range(sel.folds)]), dtype)
     scored = fold >= 0
     y_np = np.asarray(y)
     grid = list(itertools.product(sel.ridges, sel.degree_penalties))
     ridge, degree_penalty = (jnp.asarray([g[i] for g in grid], dtype) for i in (0, 1))
+    epochs = candidate_epochs(config)
     keys = jax.random.split(k_fit, sel.folds)
     candidates, skipped, oof = [], [], []
     structures = _structures(config, sel)
@@ -151,19 +166,20 @@ def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection
             skipped = structures[i:]
             log.info("select: %d structures left untried after %.0f s (select.max_seconds)", len(skipped), sel.max_seconds)
             break
-        cfg = _structure_config(config, s)
+        cfg = _structure_config(config, s, epochs[-1])
         centres0 = initial_centres(z, weights, cfg, k_struct)
-        pred = np.asarray(_fold_predictions(z, y, u, train_w, val_w, centres0, keys, ridge, degree_penalty, cfg))
-        for j, (r, dp) in enumerate(grid):
+        pred = np.asarray(_fold_predictions(z, y, u, train_w, centres0, keys, ridge, degree_penalty, cfg, epochs))
+        for (j, (r, dp)), (e_i, e) in itertools.product(enumerate(grid), enumerate(epochs)):
             # each sample predicted by the fit of its own fold (a zero-weight sample by fold 0's, unscored)
-            held = pred[np.maximum(fold, 0), j, np.arange(len(fold))]
+            held = pred[e_i, np.maximum(fold, 0), j, np.arange(len(fold))]
             err = np.square(held - y_np).mean(-1)
             cv = float(np.sum(w * err * scored) / np.sum(w * scored))
             fold_mse = [float(np.sum((w * err)[fold == f]) / np.sum(w[fold == f])) for f in range(sel.folds)]
             oof.append(held)
             candidates.append({**s, "n_rules_used": int(centres0.shape[0]), "ridge": r, "degree_penalty": dp,
-                               "cv_mse": cv if np.isfinite(cv) else float("inf"), "fold_mse": fold_mse, "_config": cfg})
-        best = min(c["cv_mse"] for c in candidates[-len(grid):])
+                               "epochs": e, "cv_mse": cv if np.isfinite(cv) else float("inf"), "fold_mse": fold_mse,
+                               "_config": _structure_config(config, s, e)})
+        best = min(c["cv_mse"] for c in candidates[-len(grid) * len(epochs):])
         log.info("select: %s: best CV MSE %.4g (%.0f s)", s, best, time.perf_counter() - tic)
     win = min(candidates, key=lambda c: c["cv_mse"])
     if not np.isfinite(win["cv_mse"]):

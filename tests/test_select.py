@@ -73,6 +73,39 @@ def test_selection_recovers_degree_and_rule_count():
     assert best < 0.01 and all(c["cv_mse"] > 10 * best for c in info.selection.candidates if c["cv_mse"] != best)
 
 
+def test_candidate_epochs_are_read_off_fits_that_a_separate_fit_reproduces():
+    """The selection scores training lengths from one fit read off at each epoch: every read-off
+    equals a separate fit_rules run for exactly that many epochs (so the refit of the winner is
+    the procedure the CV scored), and the refit trains on all the data (no hold-out)."""
+    import jax
+    import jax.numpy as jnp
+
+    from fuzzyjax.fit import Penalty, fit_rules, initial_centres
+    from fuzzyjax.select import _fold_predictions, _structure_config
+
+    z, y, groups = _two_regimes(n_groups=8, per=10)
+    base = FitConfig(select=SelectConfig(n_rules=(2,), epochs=(0, 4, 12)), finetune=FinetuneConfig(epochs=12))
+    s = {"membership": "gauss_std", "degree": 1, "n_rules": 2}
+    z32, y32 = jnp.asarray(z, jnp.float32), jnp.asarray(y[:, None], jnp.float32)
+    u = jnp.ones((len(z), 1), jnp.float32)
+    tw = jnp.asarray(np.stack([groups % 2 == f for f in (0, 1)]), jnp.float32)
+    keys = jax.random.split(jax.random.key(3), 2)
+    ridge, dp = jnp.asarray([1e-6, 1e-2], jnp.float32), jnp.zeros(2, jnp.float32)
+    centres0 = initial_centres(z32, jnp.ones(len(z)), _structure_config(base, s, 12), jax.random.key(0))
+    staged = _fold_predictions(z32, y32, u, tw, centres0, keys, ridge, dp, _structure_config(base, s, 12), (0, 4, 12))
+    for e_i, e in enumerate((0, 4, 12)):
+        for f in range(2):
+            for j in range(2):
+                params, _ = fit_rules(z32, y32, u, tw[f], jnp.zeros(len(z)), centres0, keys[f],
+                                      _structure_config(base, s, e), penalty=Penalty(ridge[j], dp[j]))
+                np.testing.assert_allclose(staged[e_i, f, j], fuzzyjax.predict(params, z), rtol=1e-5, atol=1e-5)
+    assert not np.allclose(staged[0], staged[2], atol=1e-3)  # training moved the fits
+    _, info = fuzzyjax.fit(z, y, config=base, groups=groups, key=0, return_info=True)
+    chosen = info.selection.config.finetune
+    assert chosen.epochs == info.selection.chosen["epochs"] and chosen.val_fraction == 0
+    assert {c["epochs"] for c in info.selection.candidates} == {0, 4, 12}
+
+
 @pytest.mark.slow
 def test_selection_recovers_the_ridge_where_overfitting_matters():
     """Few noisy samples, a degree-3 model: a large ridge beats a tiny one in CV."""
