@@ -21,7 +21,7 @@ from .model import TYPE_REDUCTIONS
 from .polynomial import MAX_DEGREE
 
 OPTIMIZERS = ("adam", "adamw", "sgd")
-METHODS = ("hybrid", "gradient")
+METHODS = ("hybrid", "lm", "gradient")
 LOSSES = ("mse", "huber")
 PARAM_GROUPS = ("centres", "spreads", "consequents", "type_reduction")
 MODEL_NAMES = ("lkv", "ts", "pfmb", "it2pfmbl", "it2pfmbl_ls")  # see fuzzyjax.baselines
@@ -107,8 +107,11 @@ class FinetuneConfig:
 
     ``method="hybrid"``: every step re-solves the consequents by the LS of ``lstsq`` and moves
     the premise parameters (centres, spreads, footprint, ``b``) along the gradient of the loss at
-    that optimum (variable projection, ANFIS's hybrid rule); full batch only. ``"gradient"``:
-    the optimiser moves every parameter, in full or minibatches.
+    that optimum (variable projection, ANFIS's hybrid rule); full batch only. ``"lm"``: the same
+    projection, with the premise moved by Levenberg–Marquardt steps (optimistix; one step per
+    epoch, a Jacobian of all residuals each, so for small problems; loss ``mse`` only; the
+    ``optimizer`` and ``learning_rate`` are unused). ``"gradient"``: the optimiser moves every
+    parameter, in full or minibatches.
     """
 
     method: str = "hybrid"
@@ -130,7 +133,9 @@ class FinetuneConfig:
         _check(math.isfinite(self.learning_rate) and self.learning_rate > 0, f"{path}.learning_rate",
                f"must be finite and > 0, got {self.learning_rate}")
         _check(self.method == "gradient" or self.batch_size is None, f"{path}.batch_size",
-               f"must be null for method 'hybrid' (the LS solve uses the full batch), got {self.batch_size}")
+               f"must be null for method {self.method!r} (the LS solve uses the full batch), got {self.batch_size}")
+        _check(self.method != "lm" or self.loss == "mse", f"{path}.loss",
+               f"must be 'mse' for method 'lm' (a least-squares solver), got {self.loss!r}")
         _check(math.isfinite(self.weight_decay) and self.weight_decay >= 0, f"{path}.weight_decay",
                f"must be finite and >= 0, got {self.weight_decay}")
         _check(self.optimizer in OPTIMIZERS, f"{path}.optimizer",

@@ -1,10 +1,11 @@
 """Training after the LS initialisation with optax, epochs inside ``lax.while_loop``.
 
-Two methods (``FinetuneConfig.method``). ``"gradient"``: the optimiser moves every parameter.
+Three methods (``FinetuneConfig.method``). ``"gradient"``: the optimiser moves every parameter.
 ``"hybrid"`` (variable projection; Golub & Pereyra 1973, ANFIS's hybrid rule of Jang 1993):
 the consequents ``theta`` always sit at the penalised LS optimum ``theta*(p)`` of the premise
 parameters ``p`` (:func:`solve_consequents`), and ``p`` moves along the gradient of
-``L(p, theta*(p))``. Where the LS minimises exactly the training objective (``lstsq.mode:
+``L(p, theta*(p))``. ``"lm"`` keeps that projection and moves ``p`` by Levenberg–Marquardt
+steps of optimistix on the residuals of the same objective (:func:`lm_residuals`). Where the LS minimises exactly the training objective (``lstsq.mode:
 global``, no Huber, MSE loss) that gradient is ``dL/dp`` at fixed ``theta*`` (the envelope
 theorem), so ``theta*`` enters as a constant; otherwise the gradient runs through the solve.
 The consequent penalty (``Batch.penalty``, the LS's ridge and degree penalty) is part of the
@@ -22,9 +23,11 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optax
+import optimistix as optx
 
 from . import lstsq
 from .config import FinetuneConfig, LstsqConfig
@@ -133,17 +136,66 @@ def envelope_exact(cfg: FinetuneConfig, ls: LstsqConfig) -> bool:
     return cfg.loss == "mse" and ls.mode == "global" and (ls.huber_delta is None or ls.irls_iters == 0)
 
 
+_PREMISE_GROUPS = {"centres": "centres", "raw_sigma": "spreads", "raw_uncertainty": "spreads",
+                   "raw_b": "type_reduction"}
+# the solver's own termination test is unused: epochs, patience and validation end the training
+_LM = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-9)
+
+
+def _premise(params: Params, cfg: FinetuneConfig) -> dict:
+    return {f: getattr(params, f) for f, g in _PREMISE_GROUPS.items() if g not in cfg.freeze}
+
+
+def lm_residuals(premise: dict, args, ls: LstsqConfig):
+    """Residuals whose half squared norm is the training :func:`objective` at ``theta*(p)``:
+    ``(N, m)`` weighted output residuals and ``(R, m, P*q)`` penalty residuals. ``premise``: the
+    trained premise fields of ``params``; ``args = (params, batch)``. Returns ``(residuals, None)``
+    (optimistix's form with no auxiliary output)."""
+    params, batch = args
+    p = dataclasses.replace(params, **premise)
+    p = dataclasses.replace(p, theta=solve_consequents(p, batch, ls))
+    w = batch.train_w
+    scale = jnp.sqrt(w / (jnp.sum(w) * batch.y.shape[1] + 1e-12))[:, None]
+    r = (predict_batch(p, batch.z, batch.u) - batch.y) / p.scaler.y_scale * scale
+    return (r, jnp.sqrt(batch.penalty / p.n_outputs) * p.theta), None
+
+
+def _lm_problem(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
+    fn = lambda premise, args: lm_residuals(premise, args, ls)  # noqa: E731
+    premise, args = _premise(params, cfg), (params, batch)
+    # the solver state's non-array part (its jaxprs), rebuilt from shapes alone at every step so
+    # that only arrays travel through the training loop's carry
+    shapes = eqx.filter_eval_shape(_LM.init, fn, premise, args, {}, *jax.eval_shape(fn, premise, args), frozenset())
+    static = eqx.filter(shapes, lambda x: isinstance(x, jax.ShapeDtypeStruct), inverse=True)
+    return fn, premise, args, static
+
+
+def _lm_init(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
+    fn, premise, args, _ = _lm_problem(params, batch, cfg, ls)
+    f_struct, aux_struct = jax.eval_shape(fn, premise, args)
+    return eqx.filter(_LM.init(fn, premise, args, {}, f_struct, aux_struct, frozenset()), eqx.is_array)
+
+
+def _lm_step(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
+    fn, premise, args, static = _lm_problem(state.params, batch, cfg, ls)
+    premise, lm_state, _ = _LM.step(fn, premise, args, {}, eqx.combine(state.opt_state, static), frozenset())
+    params = dataclasses.replace(state.params, **premise)
+    value = 0.5 * sum(jnp.sum(jnp.square(r)) for r in jax.tree.leaves(lm_state.f_info.residual))
+    return (dataclasses.replace(params, theta=solve_consequents(params, batch, ls)),
+            eqx.filter(lm_state, eqx.is_array), value)
+
+
 def init_state(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig,
                ls: LstsqConfig = LstsqConfig()) -> TrainState:
     """Fresh state at the start parameters; ``best_val`` is their validation loss. For the
     hybrid method the start's consequents are first set to :func:`solve_consequents`."""
-    if cfg.method == "hybrid":
+    if cfg.method != "gradient":
         params = dataclasses.replace(params, theta=solve_consequents(params, batch, ls))
-    opt = make_optimizer(cfg, params)
+    opt_state = _lm_init(params, batch, cfg, ls) if cfg.method == "lm" else make_optimizer(cfg, params).init(params)
     start_val = _val_loss(params, batch, cfg)
     return TrainState(
         params=params,
-        opt_state=opt.init(params),
+        opt_state=opt_state,
         step=jnp.zeros((), jnp.int32),
         key=key,
         best_params=params,
@@ -211,6 +263,8 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig
     n = batch.z.shape[0]
     if cfg.method == "hybrid":
         params, opt_state, train_loss = _hybrid_step(state, batch, cfg, ls)
+    elif cfg.method == "lm":
+        params, opt_state, train_loss = _lm_step(state, batch, cfg, ls)
     elif cfg.batch_size is None:
         (params, opt_state), train_loss = step((state.params, state.opt_state), None)
     else:

@@ -1,4 +1,4 @@
-"""The hybrid (variable projection) method and the consequent penalty."""
+"""The variable-projection methods (hybrid, and Levenberg–Marquardt by optimistix) and the consequent penalty."""
 
 import dataclasses
 
@@ -9,10 +9,10 @@ import pytest
 
 import fuzzyjax
 from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, ModelConfig
-from fuzzyjax.fit import Penalty, coefficient_penalty
+from fuzzyjax.fit import Penalty, coefficient_penalty, fit_rules, initial_centres
 from fuzzyjax.model import rule_weights_one, standardise
 from fuzzyjax.polynomial import consequent_features
-from fuzzyjax.train import Batch, projected_objective, solve_consequents
+from fuzzyjax.train import Batch, lm_residuals, projected_objective, solve_consequents
 
 
 def _problem(n=240, seed=0):
@@ -156,3 +156,64 @@ def test_penalty_is_in_the_training_objective():
 def test_hybrid_refuses_minibatches():
     with pytest.raises(ValueError, match="finetune.batch_size"):
         FitConfig(finetune=FinetuneConfig(method="hybrid", batch_size=32)).validate()
+
+
+LM_LS = LstsqConfig(mode="global", huber_delta=None, ridge=1e-4, degree_penalty=1e-3)
+
+
+def test_residuals_are_the_projected_objective(x64):
+    """Half the squared norm of the LM residuals is the hybrid method's objective L(p, theta*(p))."""
+    z, y = _problem(200)
+    params = _ls_params(z, y, LM_LS, degree=2)
+    batch = _batch(params, z, y, LM_LS)._replace(train_w=jnp.asarray(np.random.default_rng(1).uniform(0, 2, 200)))
+    params = dataclasses.replace(params, theta=solve_consequents(params, batch, LM_LS))
+    cfg = FinetuneConfig(method="lm")
+    premise = {f: getattr(params, f) for f in ("centres", "raw_sigma", "raw_uncertainty", "raw_b")}
+    res, _ = lm_residuals(premise, (params, batch), LM_LS)
+    half = 0.5 * sum(float(jnp.sum(r**2)) for r in res)
+    np.testing.assert_allclose(half, float(projected_objective(params, batch, cfg, LM_LS)), rtol=1e-12)
+
+
+def _two_rule_truth():
+    """Noise-free data of a known 2-rule, degree-1 model on a 1-D premise (nonlinear in the premise)."""
+    z = np.linspace(-3, 3, 161)[:, None]
+    cfg = FitConfig(clustering=ClusteringConfig(n_rules=2), lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-12),
+                    finetune=FinetuneConfig(epochs=0))
+    truth = fuzzyjax.fit(z, np.tanh(z[:, 0]), config=cfg, key=0)
+    truth = dataclasses.replace(truth, centres=jnp.asarray([[-1.0], [1.2]]), raw_sigma=truth.raw_sigma - 0.3)
+    y = np.asarray(fuzzyjax.predict(truth, z))[:, 0]
+    return z, y, cfg
+
+
+def test_lm_recovers_a_known_model_where_adam_does_not(x64):
+    z, y, cfg = _two_rule_truth()
+    losses = {}
+    for method in ("lm", "hybrid"):
+        c = dataclasses.replace(cfg, finetune=FinetuneConfig(method=method, epochs=60, val_fraction=0.0, patience=1000))
+        params, info = fuzzyjax.fit(z, y, config=c, key=0, return_info=True)
+        losses[method] = float(np.nanmin(np.asarray(info.train_state.history)[:, 0]))
+        if method == "lm":
+            np.testing.assert_allclose(np.asarray(fuzzyjax.predict(params, z))[:, 0], y, atol=1e-6)
+            hist = np.asarray(info.train_state.history)[:, 0]
+            assert np.all(np.diff(hist) <= 1e-15)  # accepted steps only: never uphill
+    assert losses["lm"] < 1e-10 and losses["lm"] < 1e-3 * losses["hybrid"], losses
+
+
+def test_lm_under_vmap_matches_separate_fits():
+    z, y = _problem(160)
+    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), model=ModelConfig(degree=1), lstsq=LM_LS,
+                    finetune=FinetuneConfig(method="lm", epochs=8, val_fraction=0.0))
+    z, y = jnp.asarray(z, jnp.float32), jnp.asarray(y, jnp.float32)[:, None]
+    u = jnp.ones((len(z), 1), jnp.float32)
+    w = jnp.stack([jnp.ones(len(z)), (jnp.arange(len(z)) % 3 > 0).astype(jnp.float32)])
+    centres0 = initial_centres(z, jnp.ones(len(z)), cfg, jax.random.key(0))
+    keys = jax.random.split(jax.random.key(1), 2)
+    run = lambda wi, k: fit_rules(z, y, u, wi, jnp.zeros(len(z)), centres0, k, cfg)[0].centres  # noqa: E731
+    batched = jax.vmap(run)(w, keys)
+    for i in range(2):
+        np.testing.assert_allclose(batched[i], run(w[i], keys[i]), rtol=1e-4, atol=1e-5)
+
+
+def test_lm_refuses_a_huber_loss():
+    with pytest.raises(ValueError, match="finetune.loss: must be 'mse' for method 'lm'"):
+        FitConfig(finetune=FinetuneConfig(method="lm", loss="huber")).validate()
