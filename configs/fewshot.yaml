@@ -10,6 +10,11 @@ sweep:
   batch_size: auto                 # sweep points vmapped at once: from the free memory (fuzzyjax.memory); an int overrides
   val_trials: 0.0                  # 0: early stopping on a random 20 % of the training samples
   output: results/fewshot
+  select:                          # each point's settings by 3-fold CV grouped by trial inside its training trials
+    folds: 3
+    degrees: [0, 1]                # polynomial models only (T-S and LKV are degree 0)
+    ridges: [1.0e-3, 1.0e-1]
+    val_trials: 0.2                # training trials that stop a fit early
 fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.baselines)
   clustering:
     n_rules: 6                     # fixed: the vmapped sweep needs one rule count
