@@ -1,6 +1,6 @@
 """Model quality of fuzzyjax against peer regressors on four problems, in one run.
 
-    python -m benchmarks.quality [--models selected,default,anfis,krr,gbr,poly]
+    python -m benchmarks.quality [--models selected,default,lm,anfis,krr,gbr,poly]
                                  [--problems mackey_glass,narendra,friedman1,diabetes]
                                  [--size full|tiny] [--out docs/quality.md] [--seed 0]
 
@@ -39,13 +39,14 @@ def fuzzyjax_variants():
 
     return {
         "default": lambda groups: {},
+        "lm": lambda groups: {"config": fuzzyjax.FitConfig(finetune=fuzzyjax.FinetuneConfig(method="lm"))},
         "selected": lambda groups: {"config": fuzzyjax.FitConfig(select=fuzzyjax.SelectConfig()),
                                     "groups": groups},
     }
 
 
-FUZZYJAX_LABELS = {"default": "fuzzyjax default", "selected": "fuzzyjax selected"}
-MODELS = ("selected", "default", *peers.PEERS)
+FUZZYJAX_LABELS = {"default": "fuzzyjax default", "lm": "fuzzyjax LM", "selected": "fuzzyjax selected"}
+MODELS = ("selected", "default", "lm", *peers.PEERS)
 
 
 def _tiny(kwargs: dict) -> dict:
@@ -74,8 +75,11 @@ def fit_fuzzyjax(name: str, z, y, groups, size: str):
         kwargs = _tiny(kwargs)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        params = jax.block_until_ready(fuzzyjax.fit(z, y, key=0, **kwargs))
+        params, info = jax.block_until_ready(fuzzyjax.fit(z, y, key=0, return_info=True, **kwargs))
     note = f"{params.n_rules} rules"
+    if info.selection is not None:
+        c = info.selection.chosen
+        note += f"; chose ridge {c['ridge']:g}, {c['epochs']} epochs (of {len(info.selection.candidates)} candidates)"
     if any(issubclass(w.category, UserWarning) for w in caught):
         note += "; warned: " + str(next(w for w in caught if issubclass(w.category, UserWarning)).message)[:60]
 
@@ -194,9 +198,11 @@ def markdown(rows: list[Row], probs: list[problems.Problem], head: str, size: st
              f"{peers.N_FOLDS}-fold CV on the training part, all cores) and JIT compilation included "
              "for fuzzyjax. †: the search chose the end of that parameter's grid. Problems, protocols "
              "and references: `benchmarks/quality_problems.py`. fuzzyjax default: `FitConfig()`, whose "
-             "settings were chosen on other problems (`benchmarks/tune_defaults.py`); fuzzyjax selected: "
-             "`SelectConfig()`, grouped 5-fold CV on the training part with the problem's groups, then "
-             "a refit of the winner. No setting of any row is chosen on a test set.", ""]
+             "settings were chosen on other problems (`benchmarks/tune_defaults.py`); fuzzyjax LM: "
+             "the same with `finetune.method: lm` (Levenberg–Marquardt steps on the premise); fuzzyjax "
+             "selected: `SelectConfig()`, grouped 5-fold CV on the training part with the problem's "
+             "groups over rule count, ridge and training length, then a refit of the winner on all "
+             "training data. No setting of any row is chosen on a test set.", ""]
     if size == "tiny":
         lines += ["**Size tiny: a smoke test; these numbers are not comparable to anything.**", ""]
     lines += ["| problem | model | test NRMSE | fit s | notes |", "|---|---|---|---|---|"]
