@@ -150,6 +150,8 @@ class FinetuneConfig:
         _check(self.patience >= 1, f"{path}.patience", f"must be >= 1, got {self.patience}")
         for g in self.freeze:
             _check(g in PARAM_GROUPS, f"{path}.freeze", f"unknown group {g!r}; allowed: {PARAM_GROUPS}")
+        _check(self.method != "lm" or not {"centres", "spreads", "type_reduction"} <= set(self.freeze),
+               f"{path}.freeze", "method 'lm' moves the premise: leave centres, spreads or type_reduction unfrozen")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -214,6 +214,11 @@ def test_lm_under_vmap_matches_separate_fits():
         np.testing.assert_allclose(batched[i], run(w[i], keys[i]), rtol=1e-4, atol=1e-5)
 
 
-def test_lm_refuses_a_huber_loss():
-    with pytest.raises(ValueError, match="finetune.loss: must be 'mse' for method 'lm'"):
-        FitConfig(finetune=FinetuneConfig(method="lm", loss="huber")).validate()
+@pytest.mark.parametrize("finetune, message", [
+    (FinetuneConfig(method="lm", loss="huber"), "finetune.loss: must be 'mse' for method 'lm'"),
+    (FinetuneConfig(method="lm", freeze=("centres", "spreads", "type_reduction")), "finetune.freeze: method 'lm'"),
+    (FinetuneConfig(method="lm", batch_size=64), "finetune.batch_size: must be null for method 'lm'"),
+])
+def test_lm_config_errors(finetune, message):
+    with pytest.raises(ValueError, match=message):
+        FitConfig(finetune=finetune).validate()
