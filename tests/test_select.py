@@ -84,7 +84,8 @@ def test_candidate_epochs_are_read_off_fits_that_a_separate_fit_reproduces():
     from fuzzyjax.select import _fold_predictions, _structure_config
 
     z, y, groups = _two_regimes(n_groups=8, per=10)
-    base = FitConfig(select=SelectConfig(n_rules=(2,), epochs=(0, 4, 12)), finetune=FinetuneConfig(epochs=12))
+    base = FitConfig(select=SelectConfig(folds=2, n_rules=(2,), ridges=(1e-6, 1e-2), epochs=(0, 4, 12)),
+                     finetune=FinetuneConfig(epochs=12))
     s = {"membership": "gauss_std", "degree": 1, "n_rules": 2}
     z32, y32 = jnp.asarray(z, jnp.float32), jnp.asarray(y[:, None], jnp.float32)
     u = jnp.ones((len(z), 1), jnp.float32)
