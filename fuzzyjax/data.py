@@ -163,6 +163,12 @@ def validation_split(train_mask: np.ndarray, fraction: float, seed: int) -> np.n
     return mask
 
 
+def validation_masks(train_masks: np.ndarray, fraction: float) -> np.ndarray:
+    """:func:`validation_split` of every point's training mask ``(P, trials)``, point ``i``
+    seeded by ``10_000 + i``: the early-stopping trials of a sweep's points."""
+    return np.stack([validation_split(m, fraction, 10_000 + i) for i, m in enumerate(train_masks)])
+
+
 def dynamics_dataset(trials: Trials):
     """The learner's view of ``trials``: premise, signal and target per sample, by trial.
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .baselines import ModelSpec
 from .config import ForceSelectConfig
-from .data import validation_split
+from .data import validation_masks, validation_split
 from .sweep import evaluate, fit_many, predict_many
 
 
@@ -79,7 +79,7 @@ def evaluate_selected(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys,
     """:func:`fuzzyjax.sweep.evaluate`'s scores with each point's settings chosen by grouped CV
     on its training trials (targets ``y_train``). Returns the scores and, per point, the chosen
     settings with every candidate's CV MSE."""
-    val_masks = np.stack([validation_split(m, sel.val_trials, 10_000 + i) for i, m in enumerate(train_masks)])
+    val_masks = validation_masks(train_masks, sel.val_trials)
     cands = candidates(spec, sel)
     cv, scores = [], []
     for settings, cand in cands:

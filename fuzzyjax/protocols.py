@@ -17,7 +17,7 @@ from . import report
 from .report import COLUMNS
 from .baselines import model_spec
 from .config import CompareConfig, FewshotConfig, to_dict
-from .data import corrupt_forces, dynamics_dataset, load_or_simulate, stratified_split, validation_split
+from .data import corrupt_forces, dynamics_dataset, load_or_simulate, stratified_split, validation_masks
 from .protocol_select import evaluate_selected
 from .sweep import evaluate
 
@@ -36,8 +36,7 @@ def sweep_points(levels, fractions, seeds: int, val_trials: float):
     """Training / validation masks ``(P, trials)`` and the (fraction, seed) of each point."""
     grid = [(f, s) for f in fractions for s in range(seeds)]
     train = np.stack([stratified_split(levels, f, s) for f, s in grid])
-    val = np.stack([validation_split(m, val_trials, 10_000 + i) for i, m in enumerate(train)])
-    return train, val, grid
+    return train, validation_masks(train, val_trials), grid
 
 
 def run_fewshot(cfg: FewshotConfig) -> list[dict]:
