@@ -7,7 +7,8 @@ model), and ``wall_s`` is that median; for fit, ``compile_s`` is JAX's own compi
 the first call (:class:`benchmarks.measure.CompileTime`).
 
 sweep  ``configs/fewshot.yaml``: every model × fraction × seed through
-       :func:`fuzzyjax.sweep.evaluate`, exactly as ``fuzzyjax sweep`` runs it (no files written);
+       :func:`fuzzyjax.sweep.evaluate` with the config's fixed settings (its ``select:`` block,
+       which repeats such a pass per candidate and fold, is not run; no files written);
        ``full`` is the config as it stands (7 fractions × 10 seeds × 4 models on the 150-trial
        data set), ``small`` one seed, ``tiny`` two models on 6 synthetic trials.
 sim    ``configs/pressing.yaml`` with the trial count changed (2 s trials at 1 ms: 2000 physics
