@@ -15,6 +15,7 @@ from benchmarks.table import COLUMNS
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_entry_point_tiny_writes_every_workload(tmp_path):
     out = tmp_path / "bench.csv"
     # a subprocess: the benchmark must work as users start it (own JAX runtime, one CPU device)

@@ -43,6 +43,7 @@ def test_moving_average_matches_numpy():
     np.testing.assert_allclose(got[:, 0], a[:, :3].mean(1))
 
 
+@pytest.mark.slow
 def test_tiny_end_to_end(tiny_run, tmp_path):
     res = tiny_run["results"]
     assert res["demonstrations"]["success_rate"] == 1.0
@@ -63,6 +64,7 @@ def test_tiny_end_to_end(tiny_run, tmp_path):
     assert {"/episodes/0/right/position", "/episodes/0/theta/left", "/episodes/0/block/path"} <= entities
 
 
+@pytest.mark.slow
 def test_vectorised_closed_loop_equals_single_episode(tiny_run):
     scene = make_scene(TINY.scene)
     models = tiny_run["models"]["it2pfmbl"]

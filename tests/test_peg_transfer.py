@@ -44,6 +44,7 @@ def _settle(scene, block_xyz, seconds=0.6):
     return np.asarray(d.qpos[0:3])
 
 
+@pytest.mark.slow
 def test_block_rests_on_its_peg_and_falls_when_released(scene):
     start = np.array([*SCENE.peg_start, scene.geometry.rest_z])  # the pegs' nominal places
     np.testing.assert_allclose(_settle(scene, start), start, atol=2e-4)
@@ -92,6 +93,7 @@ def test_scripted_perfect_transfer_succeeds(scene):
     assert (rec.held_left & rec.held_right).any(axis=1).all()
 
 
+@pytest.mark.slow
 def test_demonstrations_reproducible_from_seed(scene):
     cfg = _config(operators=PartnerConfig().operators)
     runner = episode_runner(scene, "scripted", cfg)

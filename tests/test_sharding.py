@@ -114,6 +114,7 @@ def test_config_devices_field_is_validated():
         from_dict(CompareConfig, {"devices": -1, "fit": fit})
 
 
+@pytest.mark.slow
 def test_four_host_devices_equal_one(tmp_path):
     # every model, the IT2 and type-1 polynomial ones included: their LS solves used to
     # deadlock in XLA:CPU's batched LAPACK on forced host devices (docs/performance.md)
