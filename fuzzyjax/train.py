@@ -71,19 +71,16 @@ class TrainState(NamedTuple):
     history: jax.Array
 
 
+# the parameter group (FinetuneConfig.freeze) of every trainable field of Params
+_GROUPS = {"centres": "centres", "raw_sigma": "spreads", "raw_uncertainty": "spreads", "theta": "consequents",
+           "raw_b": "type_reduction"}
+
+
 def _group_labels(params: Params, cfg: FinetuneConfig) -> Params:
     # the hybrid method sets the consequents by LS: the optimiser never moves them
     frozen = cfg.freeze + (("consequents",) if cfg.method == "hybrid" else ())
-    label = lambda group: "frozen" if group in frozen else "train"  # noqa: E731
-    return dataclasses.replace(
-        params,
-        centres=label("centres"),
-        raw_sigma=label("spreads"),
-        raw_uncertainty=label("spreads"),
-        theta=label("consequents"),
-        raw_b=label("type_reduction"),
-        scaler=Scaler(*(["frozen"] * 4)),
-    )
+    return dataclasses.replace(params, **{f: "frozen" if g in frozen else "train" for f, g in _GROUPS.items()},
+                               scaler=Scaler(*(["frozen"] * 4)))
 
 
 def make_optimizer(cfg: FinetuneConfig, params: Params) -> optax.GradientTransformation:
@@ -136,14 +133,13 @@ def envelope_exact(cfg: FinetuneConfig, ls: LstsqConfig) -> bool:
     return cfg.loss == "mse" and ls.mode == "global" and (ls.huber_delta is None or ls.irls_iters == 0)
 
 
-_PREMISE_GROUPS = {"centres": "centres", "raw_sigma": "spreads", "raw_uncertainty": "spreads",
-                   "raw_b": "type_reduction"}
 # the solver's own termination test is unused: epochs, patience and validation end the training
 _LM = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-9)
 
 
 def _premise(params: Params, cfg: FinetuneConfig) -> dict:
-    return {f: getattr(params, f) for f, g in _PREMISE_GROUPS.items() if g not in cfg.freeze}
+    # the consequents are the LS's: LM moves the premise fields that are not frozen
+    return {f: getattr(params, f) for f, g in _GROUPS.items() if g != "consequents" and g not in cfg.freeze}
 
 
 def lm_residuals(premise: dict, args, ls: LstsqConfig):
@@ -162,22 +158,19 @@ def lm_residuals(premise: dict, args, ls: LstsqConfig):
 
 def _lm_problem(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
     fn = lambda premise, args: lm_residuals(premise, args, ls)  # noqa: E731
-    premise, args = _premise(params, cfg), (params, batch)
-    # the solver state's non-array part (its jaxprs), rebuilt from shapes alone at every step so
-    # that only arrays travel through the training loop's carry
-    shapes = eqx.filter_eval_shape(_LM.init, fn, premise, args, {}, *jax.eval_shape(fn, premise, args), frozenset())
-    static = eqx.filter(shapes, lambda x: isinstance(x, jax.ShapeDtypeStruct), inverse=True)
-    return fn, premise, args, static
+    return fn, _premise(params, cfg), (params, batch)
 
 
-def _lm_init(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
-    fn, premise, args, _ = _lm_problem(params, batch, cfg, ls)
-    f_struct, aux_struct = jax.eval_shape(fn, premise, args)
-    return eqx.filter(_LM.init(fn, premise, args, {}, f_struct, aux_struct, frozenset()), eqx.is_array)
+def _lm_init(fn, premise, args):
+    return _LM.init(fn, premise, args, {}, *jax.eval_shape(fn, premise, args), frozenset())
 
 
 def _lm_step(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
-    fn, premise, args, static = _lm_problem(state.params, batch, cfg, ls)
+    fn, premise, args = _lm_problem(state.params, batch, cfg, ls)
+    # only the solver state's arrays travel through the training loop's carry: its non-array
+    # part (jaxprs) is rebuilt here from shapes alone
+    static = eqx.filter(eqx.filter_eval_shape(_lm_init, fn, premise, args),
+                        lambda x: isinstance(x, jax.ShapeDtypeStruct), inverse=True)
     premise, lm_state, _ = _LM.step(fn, premise, args, {}, eqx.combine(state.opt_state, static), frozenset())
     params = dataclasses.replace(state.params, **premise)
     value = 0.5 * sum(jnp.sum(jnp.square(r)) for r in jax.tree.leaves(lm_state.f_info.residual))
@@ -191,7 +184,8 @@ def init_state(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig
     hybrid method the start's consequents are first set to :func:`solve_consequents`."""
     if cfg.method != "gradient":
         params = dataclasses.replace(params, theta=solve_consequents(params, batch, ls))
-    opt_state = _lm_init(params, batch, cfg, ls) if cfg.method == "lm" else make_optimizer(cfg, params).init(params)
+    opt_state = (eqx.filter(_lm_init(*_lm_problem(params, batch, cfg, ls)), eqx.is_array) if cfg.method == "lm"
+                 else make_optimizer(cfg, params).init(params))
     start_val = _val_loss(params, batch, cfg)
     return TrainState(
         params=params,
