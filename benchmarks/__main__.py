@@ -27,11 +27,15 @@ WORKLOADS = ("inference", "km", "lstsq", "epoch", "sweep", "sim", "fit")
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", choices=("tiny", "small", "full"), default="small")
-    parser.add_argument("--only", default=",".join(WORKLOADS),
-                        help=f"comma-separated subset of {','.join(WORKLOADS)} (default: all)")
+    parser.add_argument(
+        "--only", default=",".join(WORKLOADS), help=f"comma-separated subset of {','.join(WORKLOADS)} (default: all)"
+    )
     parser.add_argument("--out", help="CSV path (default: results/bench/<backend>_<size>.csv)")
-    parser.add_argument("--profile", metavar="DIR",
-                        help="write a JAX-profiler trace per workload to DIR/<workload> and print its hottest ops")
+    parser.add_argument(
+        "--profile",
+        metavar="DIR",
+        help="write a JAX-profiler trace per workload to DIR/<workload> and print its hottest ops",
+    )
     args = parser.parse_args(argv)
     args.only = [w.strip() for w in args.only.split(",") if w.strip()]
     unknown = sorted(set(args.only) - set(WORKLOADS))
@@ -45,9 +49,11 @@ def header(size: str) -> str:
     import numpy as np
 
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    return (f"fuzzyjax benchmarks, size {size}: jax {jax.__version__}, numpy {np.__version__}, python "
-            f"{platform.python_version()}; backend {jax.default_backend()}, devices {jax.devices()}; "
-            f"{os.cpu_count()} CPU cores, load average (1/5/15 min) {load}")
+    return (
+        f"fuzzyjax benchmarks, size {size}: jax {jax.__version__}, numpy {np.__version__}, python "
+        f"{platform.python_version()}; backend {jax.default_backend()}, devices {jax.devices()}; "
+        f"{os.cpu_count()} CPU cores, load average (1/5/15 min) {load}"
+    )
 
 
 def main(argv=None) -> list[dict]:
@@ -58,8 +64,15 @@ def main(argv=None) -> list[dict]:
     from benchmarks import end_to_end, profile, table, workloads
 
     size = workloads.SIZES[args.size]
-    run = {"inference": workloads.inference, "km": workloads.km, "lstsq": workloads.lstsq_init,
-           "epoch": workloads.epoch, "sweep": end_to_end.sweep, "sim": end_to_end.sim, "fit": end_to_end.fit}
+    run = {
+        "inference": workloads.inference,
+        "km": workloads.km,
+        "lstsq": workloads.lstsq_init,
+        "epoch": workloads.epoch,
+        "sweep": end_to_end.sweep,
+        "sim": end_to_end.sim,
+        "fit": end_to_end.fit,
+    }
     out = args.out or f"results/bench/{jax.default_backend()}_{args.size}.csv"
     print(header(args.size), flush=True)
     print(table.header_line(), flush=True)
@@ -77,10 +90,15 @@ def main(argv=None) -> list[dict]:
                 table.write_csv(out, rows)  # after every row: a long run that dies keeps what it measured
         print(f"[{name}] done in {time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
         if trace_dir:
-            print(f"[{name}] profile in {trace_dir}; hottest XLA operations (inclusive):\n"
-                  + profile.format_hottest(profile.hottest(trace_dir)), flush=True)
-    print(f"wrote {out} ({len(rows)} rows); load average at the end "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+            print(
+                f"[{name}] profile in {trace_dir}; hottest XLA operations (inclusive):\n"
+                + profile.format_hottest(profile.hottest(trace_dir)),
+                flush=True,
+            )
+    print(
+        f"wrote {out} ({len(rows)} rows); load average at the end {', '.join(f'{x:.2f}' for x in os.getloadavg())}",
+        flush=True,
+    )
     return rows
 
 

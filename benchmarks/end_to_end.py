@@ -47,8 +47,10 @@ from fuzzyjax.config import FinetuneConfig, FitConfig, LstsqConfig, SelectConfig
 ROOT = Path(__file__).resolve().parents[1]
 
 # the fit workload: the defaults before hybrid training, and the selection's candidates
-GRADIENT_CONFIG = FitConfig(lstsq=LstsqConfig(mode="local", ridge=1e-3, huber_delta=1.345),
-                              finetune=FinetuneConfig(method="gradient", patience=50))
+GRADIENT_CONFIG = FitConfig(
+    lstsq=LstsqConfig(mode="local", ridge=1e-3, huber_delta=1.345),
+    finetune=FinetuneConfig(method="gradient", patience=50),
+)
 SELECT_FOLDS = 5
 SELECT_RIDGES = (1e-7, 1e-5, 1e-3, 1e-1)
 SELECT_DEGREE_PENALTIES = (0.0, 1e-4, 1e-2, 1.0)
@@ -70,8 +72,9 @@ def _passes(fn: Callable[[], object], n: int) -> tuple[float, float, int]:
 
 
 def _sweep_setup(scale: str):
-    from fuzzyjax.config import FewshotConfig, from_dict, load_yaml
-    from fuzzyjax.data import load_or_simulate
+    from fuzzyjax.force.config import FewshotConfig
+    from fuzzyjax.force.data import load_or_simulate
+    from fuzzyjax.schema import from_dict, load_yaml
 
     raw = load_yaml(ROOT / "configs" / "fewshot.yaml")
     if scale == "small":
@@ -80,7 +83,7 @@ def _sweep_setup(scale: str):
         raw["sweep"].update(fractions=[0.5], seeds=1, models=["lkv", "it2pfmbl"])
         raw["fit"]["clustering"]["n_rules"] = 3
         raw["fit"]["finetune"].update(method="gradient", epochs=2, batch_size=64, steps_per_epoch=2)
-    cfg = from_dict(FewshotConfig, raw).validate()
+    cfg = from_dict(FewshotConfig, raw)
     if scale == "tiny":
         trials = problems.spring_damper_trials(6)
     else:
@@ -89,9 +92,9 @@ def _sweep_setup(scale: str):
 
 
 def sweep(size: dict) -> Iterator[dict]:
-    from fuzzyjax.baselines import model_spec
-    from fuzzyjax.data import dynamics_dataset
-    from fuzzyjax.protocols import sweep_points
+    from fuzzyjax.force.data import dynamics_dataset
+    from fuzzyjax.force.models import model_spec
+    from fuzzyjax.force.protocols import sweep_points
     from fuzzyjax.sweep import evaluate
 
     scale = size["sweep"]
@@ -104,32 +107,66 @@ def sweep(size: dict) -> Iterator[dict]:
     total_c = total_w = 0.0
     for name in cfg.sweep.models:
         spec = model_spec(name, cfg.fit)
-        run = functools.partial(evaluate, spec, z, u, y, y, train, keys, trials.depth_level,
-                                val_masks=val if cfg.sweep.val_trials > 0 else None,
-                                batch_size=cfg.sweep.batch_size, devices=cfg.sweep.devices)
+        run = functools.partial(
+            evaluate,
+            spec.config,
+            z,
+            spec.signal_of(u),
+            y,
+            y,
+            train,
+            keys,
+            trials.depth_level,
+            val_masks=val if cfg.sweep.val_trials > 0 else None,
+            batch_size=cfg.sweep.batch_size,
+            devices=cfg.sweep.devices,
+        )
         with PeakMemory() as mem:
             compile_s, wall_s, runs = _passes(run, passes)
         total_c, total_w = total_c + compile_s, total_w + wall_s
-        yield new_row("sweep", name, rules=spec.config.clustering.n_rules, compile_s=compile_s,
-                   wall_s=wall_s, runs=runs, throughput=len(grid) / wall_s, peak_mem_mb=mem.mb,
-                   note=f"{len(cfg.sweep.fractions)} fractions x {cfg.sweep.seeds} seeds", **common)
-    row = new_row("sweep", "all models", compile_s=total_c, wall_s=total_w, runs=passes - 1,
-               throughput=len(grid) * len(cfg.sweep.models) / total_w,
-               note=f"first pass (compile included) {total_c + total_w:.3g} s", **common)
+        yield new_row(
+            "sweep",
+            name,
+            rules=spec.config.clustering.n_rules,
+            compile_s=compile_s,
+            wall_s=wall_s,
+            runs=runs,
+            throughput=len(grid) / wall_s,
+            peak_mem_mb=mem.mb,
+            note=f"{len(cfg.sweep.fractions)} fractions x {cfg.sweep.seeds} seeds",
+            **common,
+        )
+    row = new_row(
+        "sweep",
+        "all models",
+        compile_s=total_c,
+        wall_s=total_w,
+        runs=passes - 1,
+        throughput=len(grid) * len(cfg.sweep.models) / total_w,
+        note=f"first pass (compile included) {total_c + total_w:.3g} s",
+        **common,
+    )
     if scale == "full" and jax.default_backend() == "gpu":
         set_target(row, "<60 s first pass", total_c + total_w < 60)
     yield row
 
 
 def sim(size: dict) -> Iterator[dict]:
-    from fuzzyjax.sim import load_pressing_config
+    from fuzzyjax.schema import load_config
+    from fuzzyjax.sim import PressingConfig
 
-    base = load_pressing_config(ROOT / "configs" / "pressing.yaml").to_dict()
+    base = load_config(PressingConfig, ROOT / "configs" / "pressing.yaml").to_dict()
     for n in size["sim_trials"]:
         per_level = -(-n // 3)
         chunk = min(base["physics"]["chunk_size"], 3 * per_level)
-        config = load_pressing_config({**base, "trials": {**base["trials"], "per_level": per_level},
-                                       "physics": {**base["physics"], "chunk_size": chunk}})
+        config = load_config(
+            PressingConfig,
+            {
+                **base,
+                "trials": {**base["trials"], "per_level": per_level},
+                "physics": {**base["physics"], "chunk_size": chunk},
+            },
+        )
         yield _sim_row(config, n, chunk)
 
 
@@ -141,16 +178,26 @@ def _sim_row(config, n: int, chunk: int) -> dict:
 
     def run():
         sim_ = pressing.make_simulator(config)  # cached after the first pass
-        return pressing.run_batched(sim_, traj, material, chunk_size=chunk, progress=False)
+        return pressing.run_batched(sim_, traj, material, chunk_size=chunk)
 
     # each pass moves every chunk's results to the host, as simulate() does; a big CPU run
     # (minutes per pass) gets one timed pass after the compiling one
     passes = 2 if n * steps > 10**7 and jax.default_backend() == "cpu" else 3
     with PeakMemory() as mem:
         compile_s, wall_s, runs = _passes(run, passes)
-    row = new_row("sim", f"chunk {chunk}", n=n * steps, trials=n, compile_s=compile_s, wall_s=wall_s, runs=runs,
-                  throughput=n * steps / wall_s, unit="steps/s", peak_mem_mb=mem.mb,
-                  note=f"{steps} steps per trial; n = total physics steps")
+    row = new_row(
+        "sim",
+        f"chunk {chunk}",
+        n=n * steps,
+        trials=n,
+        compile_s=compile_s,
+        wall_s=wall_s,
+        runs=runs,
+        throughput=n * steps / wall_s,
+        unit="steps/s",
+        peak_mem_mb=mem.mb,
+        note=f"{steps} steps per trial; n = total physics steps",
+    )
     if jax.default_backend() == "gpu":
         set_target(row, ">=1e6 steps/s", row["throughput"] >= 1e6)
     return row
@@ -182,25 +229,41 @@ def fit(size: dict) -> Iterator[dict]:
     n, epochs = size["fit"]["n"], size["fit"]["epochs"]
     z, y, _ = problems.sincos(n, seed=0)
     z_test, _, y_test = problems.sincos(FIT_TEST_N, seed=1)
-    select = SelectConfig(folds=SELECT_FOLDS, degrees=(1,), radii=(0.3,), ridges=SELECT_RIDGES,
-                          degree_penalties=SELECT_DEGREE_PENALTIES)
+    select = SelectConfig(
+        folds=SELECT_FOLDS, degrees=(1,), radii=(0.3,), ridges=SELECT_RIDGES, degree_penalties=SELECT_DEGREE_PENALTIES
+    )
     configs = {"default": FitConfig(), "gradient": GRADIENT_CONFIG, "select": FitConfig(select=select)}
     cap = ""
     if epochs is not None:
-        configs = {k: dataclasses.replace(c, finetune=dataclasses.replace(c.finetune, epochs=epochs))
-                   for k, c in configs.items()}
+        configs = {
+            k: dataclasses.replace(c, finetune=dataclasses.replace(c.finetune, epochs=epochs))
+            for k, c in configs.items()
+        }
         cap = f"; epochs capped at {epochs}"
     rows, first = {}, {}
-    for name, what in (("default", "hybrid: global LS each step, premise by Adam"),
-                       ("gradient", "Adam on every parameter after a local Huber LS, patience 50")):
+    for name, what in (
+        ("default", "hybrid: global LS each step, premise by Adam"),
+        ("gradient", "Adam on every parameter after a local Huber LS, patience 50"),
+    ):
         with PeakMemory() as mem:
             first[name], compile_time, _, _, _ = _timed_fit(z, y, configs[name])
             wall_s, _, _, params, info = _timed_fit(z, y, configs[name])
-        rows[name] = new_row("fit", name, n=n, rules=params.n_rules, degree=params.degree,
-                             compile_s=compile_time.seconds, wall_s=wall_s, runs=1, throughput=1 / wall_s,
-                             unit="fits/s", peak_mem_mb=mem.mb, epochs=int(info.train_state.step),
-                             test_nrmse=_test_nrmse(params, z_test, y_test),
-                             note=f"first call {first[name]:.3g} s; {what}{cap}")
+        rows[name] = new_row(
+            "fit",
+            name,
+            n=n,
+            rules=params.n_rules,
+            degree=params.degree,
+            compile_s=compile_time.seconds,
+            wall_s=wall_s,
+            runs=1,
+            throughput=1 / wall_s,
+            unit="fits/s",
+            peak_mem_mb=mem.mb,
+            epochs=int(info.train_state.step),
+            test_nrmse=_test_nrmse(params, z_test, y_test),
+            note=f"first call {first[name]:.3g} s; {what}{cap}",
+        )
     default, gradient = rows["default"], rows["gradient"]
     default["ratio"] = default["wall_s"] / gradient["wall_s"]
     default["note"] += f"; first calls {first['default'] / first['gradient']:.3g}x gradient"
@@ -215,13 +278,25 @@ def fit(size: dict) -> Iterator[dict]:
     fits = SELECT_FOLDS * len(SELECT_RIDGES) * len(SELECT_DEGREE_PENALTIES)
     wall_s = seconds - compile_time.seconds
     select_s = sel.seconds - compile_time.until(start + sel.seconds)
-    row = new_row("fit", f"select K={SELECT_FOLDS}", n=n, rules=params.n_rules, degree=params.degree,
-                  compile_s=compile_time.seconds, wall_s=wall_s, runs=1, throughput=(fits + 1) / wall_s,
-                  unit="fits/s", peak_mem_mb=mem.mb, epochs=int(info.train_state.step),
-                  test_nrmse=_test_nrmse(params, z_test, y_test), ratio=wall_s / default["wall_s"],
-                  note=f"one call {seconds:.3g} s with compile ({seconds / first['default']:.3g}x the default's "
-                       f"first call); selection alone {select_s:.3g} s = {select_s / default['wall_s']:.3g}x the "
-                       f"default fit; {fits} fold fits in one vmap + refit; chose ridge {sel.chosen['ridge']:g}, "
-                       f"degree penalty {sel.chosen['degree_penalty']:g}{cap}")
+    row = new_row(
+        "fit",
+        f"select K={SELECT_FOLDS}",
+        n=n,
+        rules=params.n_rules,
+        degree=params.degree,
+        compile_s=compile_time.seconds,
+        wall_s=wall_s,
+        runs=1,
+        throughput=(fits + 1) / wall_s,
+        unit="fits/s",
+        peak_mem_mb=mem.mb,
+        epochs=int(info.train_state.step),
+        test_nrmse=_test_nrmse(params, z_test, y_test),
+        ratio=wall_s / default["wall_s"],
+        note=f"one call {seconds:.3g} s with compile ({seconds / first['default']:.3g}x the default's "
+        f"first call); selection alone {select_s:.3g} s = {select_s / default['wall_s']:.3g}x the "
+        f"default fit; {fits} fold fits in one vmap + refit; chose ridge {sel.chosen['ridge']:g}, "
+        f"degree penalty {sel.chosen['degree_penalty']:g}{cap}",
+    )
     set_target(row, "<=5x one fit", row["ratio"] <= 5)
     yield row

@@ -42,12 +42,11 @@ def program_bytes(compiled) -> int | None:
     """Arguments + outputs + temporaries of a compiled program (XLA's buffer assignment), or None."""
     try:
         m = compiled.memory_analysis()
-    except Exception:  # noqa: BLE001 -- not every backend implements it
+    except Exception:
         return None
     if m is None:
         return None
-    return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes
-               - m.alias_size_in_bytes)
+    return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes)
 
 
 def memory_budget() -> int:
@@ -89,8 +88,11 @@ class CompileTime:
     == t``. Cache hits record nothing, so a repeated call with the same shapes counts ~0.
     """
 
-    EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
-              "/jax/core/compile/backend_compile_duration")
+    EVENTS = (
+        "/jax/core/compile/jaxpr_trace_duration",
+        "/jax/core/compile/jaxpr_to_mlir_module_duration",
+        "/jax/core/compile/backend_compile_duration",
+    )
 
     def __enter__(self):
         self.events = []  # (perf_counter at the end of the event, seconds)

@@ -20,8 +20,10 @@ def _softplus(x):
 def params_to_numpy(params) -> dict:
     """The arrays of a :class:`fuzzyjax.Params` as a dict of float64 NumPy arrays."""
     s = params.scaler
-    out = {k: np.asarray(getattr(params, k), np.float64)
-           for k in ("centres", "raw_sigma", "raw_uncertainty", "theta", "raw_b")}
+    out = {
+        k: np.asarray(getattr(params, k), np.float64)
+        for k in ("centres", "raw_sigma", "raw_uncertainty", "theta", "raw_b")
+    }
     out.update({k: np.asarray(getattr(s, k), np.float64) for k in ("z_mean", "z_scale", "u_scale", "y_scale")})
     out.update(membership=params.membership, degree=params.degree)
     return out
@@ -34,15 +36,15 @@ def firing_interval(p: dict, z: np.ndarray):
     sigma = _softplus(p["raw_sigma"]) + MIN_SPREAD
     unc = _softplus(p["raw_uncertainty"])
     if p["membership"] == "gauss_std":
-        lo = np.exp(-d**2 / (2 * sigma**2))
-        hi = np.exp(-d**2 / (2 * (sigma + unc) ** 2))
+        lo = np.exp(-(d**2) / (2 * sigma**2))
+        hi = np.exp(-(d**2) / (2 * (sigma + unc) ** 2))
     elif p["membership"] == "gauss_mean":
-        g_left = np.exp(-(d + unc) ** 2 / (2 * sigma**2))
-        g_right = np.exp(-(d - unc) ** 2 / (2 * sigma**2))
+        g_left = np.exp(-((d + unc) ** 2) / (2 * sigma**2))
+        g_right = np.exp(-((d - unc) ** 2) / (2 * sigma**2))
         lo = np.minimum(g_left, g_right)
         hi = np.where(np.abs(d) <= unc, 1.0, np.maximum(g_left, g_right))
     else:
-        lo = hi = np.exp(-d**2 / (2 * sigma**2))
+        lo = hi = np.exp(-(d**2) / (2 * sigma**2))
     return lo.prod(-1), hi.prod(-1)
 
 

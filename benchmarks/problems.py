@@ -14,9 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import fuzzyjax
-from fuzzyjax.data import Trials
 from fuzzyjax.model import Scaler, init_params
 from fuzzyjax.polynomial import n_monomials
+from fuzzyjax.sim.pressing.trials import Trials
 
 N_AXES, N_OUTPUTS, DT = 3, 3, 0.01
 SAMPLES_PER_TRIAL = 199  # the simulated data set: 200 samples per trial, 199 (z, u) pairs
@@ -36,7 +36,7 @@ def _motion(n_trials: int, n_steps: int, seed: int):
 
 def _force(u):
     # a nonlinear spring-damper with gravity: M a + c v + c3 v^3 + k x + k3 x^3 + M g per axis
-    a, v, x = u[..., :N_AXES], u[..., N_AXES:2 * N_AXES], u[..., 2 * N_AXES:3 * N_AXES]
+    a, v, x = u[..., :N_AXES], u[..., N_AXES : 2 * N_AXES], u[..., 2 * N_AXES : 3 * N_AXES]
     gravity = np.asarray([0.0, 0.0, 9.81], np.float32)
     return 0.5 * (a + gravity) + 2.0 * v + 40.0 * v**3 + 50.0 * x + 5e3 * x**3
 
@@ -49,7 +49,7 @@ def spring_damper(n: int, seed: int = 0):
 
 
 def spring_damper_trials(n_trials: int, seed: int = 0) -> Trials:
-    """``n_trials`` trials of ``SAMPLES_PER_TRIAL + 1`` samples as a :class:`fuzzyjax.data.Trials`
+    """``n_trials`` trials of ``SAMPLES_PER_TRIAL + 1`` samples as a :class:`fuzzyjax.sim.pressing.trials.Trials`
     (noise-free force; depth levels 0, 1, 2 in turn), for the sweep workload where no simulated
     data set is at hand."""
     x, v = _motion(n_trials, SAMPLES_PER_TRIAL + 1, seed)
@@ -79,12 +79,22 @@ def random_params(z, u, n_rules: int, degree: int, seed: int = 0) -> fuzzyjax.Pa
     rng = np.random.default_rng(seed)
     d, q = z.shape[1], u.shape[1]
     dtype = z.dtype
-    scaler = Scaler(z_mean=jnp.mean(z, 0), z_scale=jnp.std(z, 0), u_scale=jnp.sqrt(jnp.mean(u**2, 0)),
-                    y_scale=jnp.ones(N_OUTPUTS, dtype))
+    scaler = Scaler(
+        z_mean=jnp.mean(z, 0),
+        z_scale=jnp.std(z, 0),
+        u_scale=jnp.sqrt(jnp.mean(u**2, 0)),
+        y_scale=jnp.ones(N_OUTPUTS, dtype),
+    )
     sigma = rng.uniform(0.8, 1.6, (n_rules, d))
     theta = rng.normal(0, 0.3, (n_rules, N_OUTPUTS, n_monomials(d, degree) * q))
-    params = init_params(jnp.asarray(rng.normal(0, 1, (n_rules, d)), dtype), jnp.asarray(sigma, dtype),
-                         jnp.asarray(0.2 * sigma, dtype), jnp.asarray(theta, dtype), scaler, degree=degree)
+    params = init_params(
+        jnp.asarray(rng.normal(0, 1, (n_rules, d)), dtype),
+        jnp.asarray(sigma, dtype),
+        jnp.asarray(0.2 * sigma, dtype),
+        jnp.asarray(theta, dtype),
+        scaler,
+        degree=degree,
+    )
     return dataclasses.replace(params, raw_b=jnp.asarray(rng.normal(0, 1, params.raw_b.shape), dtype))
 
 

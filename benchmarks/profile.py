@@ -44,8 +44,11 @@ def hottest(out_dir: str | Path, top: int = 10) -> list[tuple[str, str, float, i
     with gzip.open(traces[-1]) as f:
         events = json.load(f)["traceEvents"]
     if len(events) >= _TRACE_EVENT_CAP:
-        print(f"profile: {traces[-1]} holds the converter's cap of {_TRACE_EVENT_CAP} events; later ones "
-              "are missing from the table (the *.xplane.pb beside it has them all)", file=sys.stderr)
+        print(
+            f"profile: {traces[-1]} holds the converter's cap of {_TRACE_EVENT_CAP} events; later ones "
+            "are missing from the table (the *.xplane.pb beside it has them all)",
+            file=sys.stderr,
+        )
     total, calls = collections.Counter(), collections.Counter()
     for e in events:
         args = e.get("args") or {}

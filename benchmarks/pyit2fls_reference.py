@@ -43,10 +43,22 @@ def tsk_system(p: dict) -> pyit2fls.IT2TSK:
         tsk.add_output_variable(f"y{j}")
     domain = np.linspace(-1.0, 1.0, 3)  # unused by IT2TSK.evaluate (plots only)
     for r in range(n_rules):
-        antecedent = [(z_names[i], pyit2fls.IT2FS_Gaussian_UncertStd(
-            domain, [p["centres"][r, i], sigma[r, i] + unc[r, i] / 2, unc[r, i], 1.0])) for i in range(d)]
-        consequent = [(f"y{j}", {"const": 0.0, **dict.fromkeys(z_names, 0.0),
-                                 **dict(zip(f_names, p["theta"][r, j] * p["y_scale"][j]))}) for j in range(n_out)]
+        antecedent = [
+            (
+                z_names[i],
+                pyit2fls.IT2FS_Gaussian_UncertStd(
+                    domain, [p["centres"][r, i], sigma[r, i] + unc[r, i] / 2, unc[r, i], 1.0]
+                ),
+            )
+            for i in range(d)
+        ]
+        consequent = [
+            (
+                f"y{j}",
+                {"const": 0.0, **dict.fromkeys(z_names, 0.0), **dict(zip(f_names, p["theta"][r, j] * p["y_scale"][j]))},
+            )
+            for j in range(n_out)
+        ]
         tsk.add_rule(antecedent, consequent)
     return tsk
 
@@ -55,8 +67,10 @@ def tsk_inputs(p: dict, z: np.ndarray, u: np.ndarray) -> list[dict]:
     """One pyit2fls input dict per sample of raw ``z: (N, d)``, ``u: (N, q)``."""
     zs = (z - p["z_mean"]) / p["z_scale"]
     feats = ref.consequent_features(p, z, u)
-    return [{**{f"z{i}": a for i, a in enumerate(zr)}, **{f"f{i}": a for i, a in enumerate(fr)}}
-            for zr, fr in zip(zs.tolist(), feats.tolist())]
+    return [
+        {**{f"z{i}": a for i, a in enumerate(zr)}, **{f"f{i}": a for i, a in enumerate(fr)}}
+        for zr, fr in zip(zs.tolist(), feats.tolist())
+    ]
 
 
 def tsk_predict(tsk: pyit2fls.IT2TSK, inputs: list[dict]) -> np.ndarray:
@@ -70,6 +84,8 @@ def km_intervals(w_lower: np.ndarray, w_upper: np.ndarray, y: np.ndarray) -> np.
 
     A TSK rule output is crisp, so its interval ``[y, y]`` fills both output columns.
     """
-    out = [pyit2fls.KM_algorithm(np.stack([yr, yr, lo, hi], 1))
-           for lo, hi, yr in zip(w_lower.astype(np.float64), w_upper.astype(np.float64), y.astype(np.float64))]
+    out = [
+        pyit2fls.KM_algorithm(np.stack([yr, yr, lo, hi], 1))
+        for lo, hi, yr in zip(w_lower.astype(np.float64), w_upper.astype(np.float64), y.astype(np.float64))
+    ]
     return np.asarray(out)

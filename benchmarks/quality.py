@@ -40,8 +40,7 @@ def fuzzyjax_variants():
     return {
         "default": lambda groups: {},
         "lm": lambda groups: {"config": fuzzyjax.FitConfig(finetune=fuzzyjax.FinetuneConfig(method="lm"))},
-        "selected": lambda groups: {"config": fuzzyjax.FitConfig(select=fuzzyjax.SelectConfig()),
-                                    "groups": groups},
+        "selected": lambda groups: {"config": fuzzyjax.FitConfig(select=fuzzyjax.SelectConfig()), "groups": groups},
     }
 
 
@@ -59,8 +58,14 @@ def _tiny(kwargs: dict) -> dict:
     select = getattr(config, "select", None)
     if select is not None:
         changes["select"] = dataclasses.replace(
-            select, folds=2, degrees=select.degrees[:1], radii=select.radii[:1], n_rules=select.n_rules[:1],
-            ridges=select.ridges[:1], degree_penalties=select.degree_penalties[:1])
+            select,
+            folds=2,
+            degrees=select.degrees[:1],
+            radii=select.radii[:1],
+            n_rules=select.n_rules[:1],
+            ridges=select.ridges[:1],
+            degree_penalties=select.degree_penalties[:1],
+        )
     return {**kwargs, "config": dataclasses.replace(config, **changes)}
 
 
@@ -115,8 +120,11 @@ def run_problem(problem: problems.Problem, models, size: str) -> list[Row]:
             predict, note = fit_fuzzyjax(model, z, y, groups, size)
         fit_s = time.perf_counter() - start
         rows.append(Row(problem.name, model, nrmse(predict(z_test), y_test), fit_s, note))
-        print(f"  {problem.name:14s} {_label(model):24s} NRMSE {fmt(rows[-1].nrmse):8s} {fit_s:7.1f} s  {note}",
-              file=sys.stderr, flush=True)
+        print(
+            f"  {problem.name:14s} {_label(model):24s} NRMSE {fmt(rows[-1].nrmse):8s} {fit_s:7.1f} s  {note}",
+            file=sys.stderr,
+            flush=True,
+        )
     return rows
 
 
@@ -138,7 +146,7 @@ def summary(rows: list[Row]) -> list[tuple[str, str, str, str, str]]:
         fj = [r for r in rows if r.problem == name and r.model in FUZZYJAX_LABELS]
         pe = [r for r in rows if r.problem == name and r.model in peers.PEERS]
         best_pe = min(pe, key=lambda r: r.nrmse, default=None)
-        cell = lambda r: f"{_label(r.model)} {fmt(r.nrmse)}" if r else "—"  # noqa: E731
+        cell = lambda r: f"{_label(r.model)} {fmt(r.nrmse)}" if r else "—"
         for row in fj or [None]:
             if row and best_pe:
                 ratio = row.nrmse / best_pe.nrmse
@@ -160,13 +168,15 @@ def header(argv: list[str]) -> str:
     if commit != "unknown" and _git("status", "--porcelain", "--", "fuzzyjax"):
         commit += " with uncommitted changes in fuzzyjax/"
     machine = platform.processor() or platform.machine()
-    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    return (f"Command: `{cmd}`  \n"
-            f"fuzzyjax {fuzzyjax.__version__} at {commit}, jax {jax.__version__} ({jax.default_backend()}), "
-            f"numpy {np.__version__}, scikit-learn {_version('scikit-learn')}, "
-            f"anfis-toolbox {_version('anfis-toolbox')}, python {platform.python_version()}  \n"
-            f"Date: {when}; machine: {machine}, {os.cpu_count()} CPU cores ({platform.system()}), "
-            f"load average (1 min) at the start {os.getloadavg()[0]:.2f}")  # other work inflates fit times
+    when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    return (
+        f"Command: `{cmd}`  \n"
+        f"fuzzyjax {fuzzyjax.__version__} at {commit}, jax {jax.__version__} ({jax.default_backend()}), "
+        f"numpy {np.__version__}, scikit-learn {_version('scikit-learn')}, "
+        f"anfis-toolbox {_version('anfis-toolbox')}, python {platform.python_version()}  \n"
+        f"Date: {when}; machine: {machine}, {os.cpu_count()} CPU cores ({platform.system()}), "
+        f"load average (1 min) at the start {os.getloadavg()[0]:.2f}"
+    )  # other work inflates fit times
 
 
 def _git(*args: str) -> str:
@@ -192,17 +202,23 @@ def _version(dist: str) -> str:
 def markdown(rows: list[Row], probs: list[problems.Problem], head: str, size: str) -> str:
     """The report: header, the problem x model table (with the published reference per
     problem), and who wins per problem."""
-    lines = ["# Model quality", "", head, "",
-             "Test NRMSE = RMSE / std(y_test) (NDEI for Mackey–Glass); lower is better. Fit seconds "
-             "are wall time of one fit, hyper-parameter search included for the peers (grouped "
-             f"{peers.N_FOLDS}-fold CV on the training part, all cores) and JIT compilation included "
-             "for fuzzyjax. †: the search chose the end of that parameter's grid. Problems, protocols "
-             "and references: `benchmarks/quality_problems.py`. fuzzyjax default: `FitConfig()`, whose "
-             "settings were chosen on other problems (`benchmarks/tune_defaults.py`); fuzzyjax LM: "
-             "the same with `finetune.method: lm` (Levenberg–Marquardt steps on the premise); fuzzyjax "
-             "selected: `SelectConfig()`, grouped 5-fold CV on the training part with the problem's "
-             "groups over rule count, ridge and training length, then a refit of the winner on all "
-             "training data. No setting of any row is chosen on a test set.", ""]
+    lines = [
+        "# Model quality",
+        "",
+        head,
+        "",
+        "Test NRMSE = RMSE / std(y_test) (NDEI for Mackey–Glass); lower is better. Fit seconds "
+        "are wall time of one fit, hyper-parameter search included for the peers (grouped "
+        f"{peers.N_FOLDS}-fold CV on the training part, all cores) and JIT compilation included "
+        "for fuzzyjax. †: the search chose the end of that parameter's grid. Problems, protocols "
+        "and references: `benchmarks/quality_problems.py`. fuzzyjax default: `FitConfig()`, whose "
+        "settings were chosen on other problems (`benchmarks/tune_defaults.py`); fuzzyjax LM: "
+        "the same with `finetune.method: lm` (Levenberg–Marquardt steps on the premise); fuzzyjax "
+        "selected: `SelectConfig()`, grouped 5-fold CV on the training part with the problem's "
+        "groups over rule count, ridge and training length, then a refit of the winner on all "
+        "training data. No setting of any row is chosen on a test set.",
+        "",
+    ]
     if size == "tiny":
         lines += ["**Size tiny: a smoke test; these numbers are not comparable to anything.**", ""]
     lines += ["| problem | model | test NRMSE | fit s | notes |", "|---|---|---|---|---|"]
@@ -210,9 +226,13 @@ def markdown(rows: list[Row], probs: list[problems.Problem], head: str, size: st
         for r in (r for r in rows if r.problem == p.name):
             lines.append(f"| {p.name} | {_label(r.model)} | {fmt(r.nrmse)} | {r.fit_s:.1f} | {r.note} |")
         lines.append(f"| {p.name} | published | {p.reference_nrmse or '—'} | — | {p.reference} |")
-    lines += ["", "Per problem: each fuzzyjax row against the best peer (ratio < 1: fuzzyjax ahead).", "",
-              "| problem | fuzzyjax | best peer | ahead of every peer | ratio fuzzyjax / peer |",
-              "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "Per problem: each fuzzyjax row against the best peer (ratio < 1: fuzzyjax ahead).",
+        "",
+        "| problem | fuzzyjax | best peer | ahead of every peer | ratio fuzzyjax / peer |",
+        "|---|---|---|---|---|",
+    ]
     lines += ["| " + " | ".join(cells) + " |" for cells in summary(rows)]
     return "\n".join(lines) + "\n"
 
@@ -220,8 +240,11 @@ def markdown(rows: list[Row], probs: list[problems.Problem], head: str, size: st
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="python -m benchmarks.quality", description=__doc__.split("\n\n")[0])
     parser.add_argument("--models", default=",".join(MODELS), help=f"comma-separated subset of {','.join(MODELS)}")
-    parser.add_argument("--problems", default=",".join(problems.PROBLEMS),
-                        help=f"comma-separated subset of {','.join(problems.PROBLEMS)}")
+    parser.add_argument(
+        "--problems",
+        default=",".join(problems.PROBLEMS),
+        help=f"comma-separated subset of {','.join(problems.PROBLEMS)}",
+    )
     parser.add_argument("--size", choices=("full", "tiny"), default="full")
     parser.add_argument("--out", default="docs/quality.md", help="markdown file to write")
     parser.add_argument("--seed", type=int, default=0, help="seed of the data sets (random inputs, splits)")

@@ -21,8 +21,9 @@ def _search(estimator, grid, z, y, groups):
     from sklearn.model_selection import GridSearchCV, GroupKFold
 
     n_folds = min(N_FOLDS, len(np.unique(groups)))
-    search = GridSearchCV(estimator, grid, cv=GroupKFold(n_folds), scoring="neg_mean_squared_error",
-                          n_jobs=os.cpu_count())  # the same cores XLA uses for fuzzyjax
+    search = GridSearchCV(
+        estimator, grid, cv=GroupKFold(n_folds), scoring="neg_mean_squared_error", n_jobs=os.cpu_count()
+    )  # the same cores XLA uses for fuzzyjax
     search.fit(z, y, groups=groups)
     return search.best_estimator_.predict, _choice(search.best_params_, grid)
 
@@ -47,12 +48,15 @@ def krr(z, y, groups, size="full"):
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
-    model = TransformedTargetRegressor(make_pipeline(StandardScaler(), KernelRidge(kernel="rbf")),
-                                       transformer=StandardScaler())
-    alpha, gamma = ([1e-6, 1e-2], [0.1, 1.0]) if size == "tiny" else (
-        np.logspace(-10, 0, 11), [0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0])
-    grid = {"regressor__kernelridge__alpha": alpha,
-            "regressor__kernelridge__gamma": np.asarray(gamma) / z.shape[1]}
+    model = TransformedTargetRegressor(
+        make_pipeline(StandardScaler(), KernelRidge(kernel="rbf")), transformer=StandardScaler()
+    )
+    alpha, gamma = (
+        ([1e-6, 1e-2], [0.1, 1.0])
+        if size == "tiny"
+        else (np.logspace(-10, 0, 11), [0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0])
+    )
+    grid = {"regressor__kernelridge__alpha": alpha, "regressor__kernelridge__gamma": np.asarray(gamma) / z.shape[1]}
     return _search(model, grid, z, y, groups)
 
 
@@ -61,8 +65,11 @@ def gbr(z, y, groups, size="full"):
     learning rate 0.05/0.1 (tiny: 100 trees, depth 3)."""
     from sklearn.ensemble import GradientBoostingRegressor
 
-    grid = ({"n_estimators": [100], "max_depth": [3], "learning_rate": [0.1]} if size == "tiny" else
-            {"n_estimators": [200, 500, 1000], "max_depth": [2, 3, 4], "learning_rate": [0.05, 0.1]})
+    grid = (
+        {"n_estimators": [100], "max_depth": [3], "learning_rate": [0.1]}
+        if size == "tiny"
+        else {"n_estimators": [200, 500, 1000], "max_depth": [2, 3, 4], "learning_rate": [0.05, 0.1]}
+    )
     return _search(GradientBoostingRegressor(random_state=0), grid, z, y, groups)
 
 
@@ -74,8 +81,11 @@ def poly(z, y, groups, size="full"):
     from sklearn.preprocessing import PolynomialFeatures, StandardScaler
 
     model = make_pipeline(StandardScaler(), PolynomialFeatures(include_bias=False), StandardScaler(), Ridge())
-    grid = ({"polynomialfeatures__degree": [1, 2], "ridge__alpha": [1e-3, 1.0]} if size == "tiny" else
-            {"polynomialfeatures__degree": [1, 2, 3], "ridge__alpha": np.logspace(-6, 3, 10)})
+    grid = (
+        {"polynomialfeatures__degree": [1, 2], "ridge__alpha": [1e-3, 1.0]}
+        if size == "tiny"
+        else {"polynomialfeatures__degree": [1, 2, 3], "ridge__alpha": np.logspace(-6, 3, 10)}
+    )
     return _search(model, grid, z, y, groups)
 
 
@@ -104,8 +114,7 @@ def anfis(z, y, groups, size="full"):
     cols = _anfis_inputs(z, y)
     mean, std = z[:, cols].mean(0), z[:, cols].std(0)
     y_mean, y_std = y.mean(), y.std()
-    model = ANFISRegressor(n_mfs=2, mf_type="gaussian", optimizer="hybrid", epochs=ANFIS_EPOCHS[size],
-                           random_state=0)
+    model = ANFISRegressor(n_mfs=2, mf_type="gaussian", optimizer="hybrid", epochs=ANFIS_EPOCHS[size], random_state=0)
     model.fit((z[:, cols] - mean) / std, (y - y_mean) / y_std)
 
     def predict(zq):
@@ -116,5 +125,9 @@ def anfis(z, y, groups, size="full"):
 
 
 PEERS = {"anfis": anfis, "krr": krr, "gbr": gbr, "poly": poly}
-LABELS = {"anfis": "anfis-toolbox (hybrid)", "krr": "KernelRidge RBF", "gbr": "GradientBoosting",
-          "poly": "polynomial ridge"}
+LABELS = {
+    "anfis": "anfis-toolbox (hybrid)",
+    "krr": "KernelRidge RBF",
+    "gbr": "GradientBoosting",
+    "poly": "polynomial ridge",
+}

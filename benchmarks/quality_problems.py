@@ -91,8 +91,16 @@ def mackey_glass(seed: int = 0, size: str = "full") -> Problem:
     y = x[t + 6]
     step = 2 if size == "tiny" else 1
     z_tr, y_tr = z[:500:step], y[:500:step]
-    return Problem("Mackey–Glass", z_tr, y_tr, z[500:], y[500:], _blocks(500)[::step],
-                   "ANFIS, 16 rules, bell MFs, hybrid learning (Jang 1993)", 0.007)
+    return Problem(
+        "Mackey–Glass",
+        z_tr,
+        y_tr,
+        z[500:],
+        y[500:],
+        _blocks(500)[::step],
+        "ANFIS, 16 rules, bell MFs, hybrid learning (Jang 1993)",
+        0.007,
+    )
 
 
 def narendra_plant(u: np.ndarray) -> np.ndarray:
@@ -126,8 +134,7 @@ def narendra(seed: int = 0, size: str = "full") -> Problem:
     rng = np.random.default_rng(seed)
     z_tr, y_tr = _narendra_pairs(rng.uniform(-2.0, 2.0, n + 1))
     z_te, y_te = _narendra_pairs(np.sin(2 * np.pi * np.arange(501) / 25))
-    return Problem("Narendra plant", z_tr, y_tr, z_te, y_te, _blocks(n),
-                   "none quoted (the paper shows plots)")
+    return Problem("Narendra plant", z_tr, y_tr, z_te, y_te, _blocks(n), "none quoted (the paper shows plots)")
 
 
 def friedman1(seed: int = 0, size: str = "full") -> Problem:
@@ -140,8 +147,15 @@ def friedman1(seed: int = 0, size: str = "full") -> Problem:
 
     n_train, n_test = (300, 500) if size == "tiny" else (1000, 2000)
     z, y = make_friedman1(n_samples=n_train + n_test, n_features=10, noise=1.0, random_state=seed)
-    return Problem("Friedman #1", z[:n_train], y[:n_train], z[n_train:], y[n_train:], np.arange(n_train),
-                   "none quoted (published runs train on 200)")
+    return Problem(
+        "Friedman #1",
+        z[:n_train],
+        y[:n_train],
+        z[n_train:],
+        y[n_train:],
+        np.arange(n_train),
+        "none quoted (published runs train on 200)",
+    )
 
 
 def diabetes(seed: int = 0, size: str = "full") -> Problem:
@@ -157,8 +171,15 @@ def diabetes(seed: int = 0, size: str = "full") -> Problem:
     n_train = round(0.7 * len(y))
     tr, te = order[:n_train], order[n_train:]
     mean, std = z[tr].mean(0), z[tr].std(0)
-    return Problem("diabetes", (z[tr] - mean) / std, y[tr].astype(float), (z[te] - mean) / std,
-                   y[te].astype(float), np.arange(n_train), "none quoted (no standard split)")
+    return Problem(
+        "diabetes",
+        (z[tr] - mean) / std,
+        y[tr].astype(float),
+        (z[te] - mean) / std,
+        y[te].astype(float),
+        np.arange(n_train),
+        "none quoted (no standard split)",
+    )
 
 
 PROBLEMS = {"mackey_glass": mackey_glass, "narendra": narendra, "friedman1": friedman1, "diabetes": diabetes}

@@ -10,24 +10,66 @@ import jax
 # every row has every column ("" where it does not apply); epochs, test_nrmse and ratio are the
 # fit workload's (benchmarks.end_to_end.fit)
 COLUMNS = (
-    "workload", "variant", "backend", "device", "n", "rules", "degree", "trials",
-    "compile_s", "wall_s", "runs", "throughput", "unit", "peak_mem_mb", "xla_mem_mb",
-    "numpy_s", "vs_numpy", "pyit2fls_s", "vs_pyit2fls", "max_err", "epochs", "test_nrmse", "ratio",
-    "target", "target_met", "note",
+    "workload",
+    "variant",
+    "backend",
+    "device",
+    "n",
+    "rules",
+    "degree",
+    "trials",
+    "compile_s",
+    "wall_s",
+    "runs",
+    "throughput",
+    "unit",
+    "peak_mem_mb",
+    "xla_mem_mb",
+    "numpy_s",
+    "vs_numpy",
+    "pyit2fls_s",
+    "vs_pyit2fls",
+    "max_err",
+    "epochs",
+    "test_nrmse",
+    "ratio",
+    "target",
+    "target_met",
+    "note",
 )
 
 # what the printed table shows (the CSV has all columns)
-_SHOWN = (("workload", 9), ("variant", 14), ("n", 9), ("rules", 5), ("degree", 6), ("trials", 6),
-          ("compile_s", 9), ("wall_s", 10), ("runs", 4), ("throughput", 10), ("unit", 15),
-          ("peak_mem_mb", 11), ("xla_mem_mb", 10), ("vs_numpy", 8), ("vs_pyit2fls", 11),
-          ("max_err", 8), ("epochs", 6), ("test_nrmse", 10), ("ratio", 6), ("target", 14), ("target_met", 10),
-          ("note", 0))
+_SHOWN = (
+    ("workload", 9),
+    ("variant", 14),
+    ("n", 9),
+    ("rules", 5),
+    ("degree", 6),
+    ("trials", 6),
+    ("compile_s", 9),
+    ("wall_s", 10),
+    ("runs", 4),
+    ("throughput", 10),
+    ("unit", 15),
+    ("peak_mem_mb", 11),
+    ("xla_mem_mb", 10),
+    ("vs_numpy", 8),
+    ("vs_pyit2fls", 11),
+    ("max_err", 8),
+    ("epochs", 6),
+    ("test_nrmse", 10),
+    ("ratio", 6),
+    ("target", 14),
+    ("target_met", 10),
+    ("note", 0),
+)
 
 
 def new_row(workload: str, variant: str = "", **values) -> dict:
     """A row of ``workload`` on the default device; ``values`` fill other columns."""
-    return dict(workload=workload, variant=variant, backend=jax.default_backend(),
-                device=jax.devices()[0].device_kind, **values)
+    return dict(
+        workload=workload, variant=variant, backend=jax.default_backend(), device=jax.devices()[0].device_kind, **values
+    )
 
 
 def set_target(row: dict, name: str, met: bool) -> None:

@@ -49,11 +49,19 @@ def main() -> None:
         z, y, u = make(3000)
         idx = rng.permutation(len(y))
         data[name] = (z, y + 0.02 * y.std() * rng.normal(size=y.shape), y, u, idx[:2000], idx[2000:])
-    grid = [dict(radius=r, degree=d, epochs=e, lr=lr)
-            for r in (0.3, 0.5) for d in (1, 2) for e in (300, 1000) for lr in (3e-3, 1e-2)]
+    grid = [
+        dict(radius=r, degree=d, epochs=e, lr=lr)
+        for r in (0.3, 0.5)
+        for d in (1, 2)
+        for e in (300, 1000)
+        for lr in (3e-3, 1e-2)
+    ]
     for g in grid:
-        cfg = FitConfig(clustering=ClusteringConfig(radius=g["radius"]), model=ModelConfig(degree=g["degree"]),
-                        finetune=FinetuneConfig(epochs=g["epochs"], learning_rate=g["lr"]))
+        cfg = FitConfig(
+            clustering=ClusteringConfig(radius=g["radius"]),
+            model=ModelConfig(degree=g["degree"]),
+            finetune=FinetuneConfig(epochs=g["epochs"], learning_rate=g["lr"]),
+        )
         cells = []
         for name, (z, noisy, y, u, tr, te) in data.items():
             t0 = time.perf_counter()

@@ -3,7 +3,7 @@
 inference  ``fuzzyjax.predict`` (b-weighted, eqs. 2-4) on N samples of the paper's dynamics model
            (d = 9, q = 10, m = 3) against :mod:`benchmarks.numpy_reference` (float64); throughput in
            samples·rules/s.
-km         Karnik–Mendel: ``variant=type_reduction`` is :func:`fuzzyjax.model.karnik_mendel` alone
+km         Karnik–Mendel: ``variant=type_reduction`` is :func:`fuzzyjax.type_reduction.karnik_mendel` alone
            on random firing intervals, against pyit2fls' ``KM_algorithm`` per sample and the
            iterative NumPy KM; ``variant=model`` is a whole IT2 model with ``type_reduction="km"``
            against the NumPy model and pyit2fls' IT2 TSK (same memberships, rules, consequents).
@@ -44,9 +44,10 @@ from benchmarks.measure import (
 from benchmarks.table import new_row, set_target
 from fuzzyjax import lstsq
 from fuzzyjax.config import FinetuneConfig, LstsqConfig
-from fuzzyjax.model import karnik_mendel, normalized_firing_one
+from fuzzyjax.model import normalized_firing_one
 from fuzzyjax.polynomial import consequent_features, n_monomials
 from fuzzyjax.train import Batch, init_state, run_epochs
+from fuzzyjax.type_reduction import karnik_mendel
 
 PAPER_TRIALS = 150
 LS_RULES = 6  # configs/fewshot.yaml: the sweep's fixed rule count
@@ -55,19 +56,52 @@ _M = 10**6
 SIZES = {
     # (N, rules, degree) for inference; km: N × rules; trial counts; sweep / sim scale; fit: training
     # samples and an epoch cap (None: the configs' own)
-    "tiny": {"inference": [(1000, 4, 0), (1000, 4, 1)], "km_n": [1000], "km_rules": [4], "km_model_n": [1000],
-             "pyit2fls_n": (20, 5), "numpy_max_n": _M, "trials": [3], "sweep": "tiny", "sim_trials": [3],
-             "fit": {"n": 300, "epochs": 20}, "runs": 3, "budget_s": 10.0},
-    "small": {"inference": [(n, 16, 1) for n in (10**3, 10**4, 10**5)]
-              + [(10**5, r, 1) for r in (4, 64)] + [(10**5, 16, d) for d in (0, 2, 3)],
-              "km_n": [10**5], "km_rules": [4, 16, 64], "km_model_n": [10**5], "pyit2fls_n": (200, 20),
-              "numpy_max_n": _M, "trials": [PAPER_TRIALS], "sweep": "small", "sim_trials": [150],
-              "fit": {"n": 2000, "epochs": None}, "runs": 3, "budget_s": 60.0},
-    "full": {"inference": [(n, 16, 1) for n in (10**3, 10**4, 10**5, 10**6, 10**7)]
-             + [(_M, r, 1) for r in (4, 64)] + [(_M, 16, d) for d in (0, 2, 3)],
-             "km_n": [_M, 10 * _M], "km_rules": [4, 16, 64], "km_model_n": [_M], "pyit2fls_n": (500, 50),
-             "numpy_max_n": _M, "trials": [PAPER_TRIALS, 10 * PAPER_TRIALS, 100 * PAPER_TRIALS], "sweep": "full",
-             "sim_trials": [150, 1024, 16384], "fit": {"n": 20_000, "epochs": None}, "runs": 5, "budget_s": 30.0},
+    "tiny": {
+        "inference": [(1000, 4, 0), (1000, 4, 1)],
+        "km_n": [1000],
+        "km_rules": [4],
+        "km_model_n": [1000],
+        "pyit2fls_n": (20, 5),
+        "numpy_max_n": _M,
+        "trials": [3],
+        "sweep": "tiny",
+        "sim_trials": [3],
+        "fit": {"n": 300, "epochs": 20},
+        "runs": 3,
+        "budget_s": 10.0,
+    },
+    "small": {
+        "inference": [(n, 16, 1) for n in (10**3, 10**4, 10**5)]
+        + [(10**5, r, 1) for r in (4, 64)]
+        + [(10**5, 16, d) for d in (0, 2, 3)],
+        "km_n": [10**5],
+        "km_rules": [4, 16, 64],
+        "km_model_n": [10**5],
+        "pyit2fls_n": (200, 20),
+        "numpy_max_n": _M,
+        "trials": [PAPER_TRIALS],
+        "sweep": "small",
+        "sim_trials": [150],
+        "fit": {"n": 2000, "epochs": None},
+        "runs": 3,
+        "budget_s": 60.0,
+    },
+    "full": {
+        "inference": [(n, 16, 1) for n in (10**3, 10**4, 10**5, 10**6, 10**7)]
+        + [(_M, r, 1) for r in (4, 64)]
+        + [(_M, 16, d) for d in (0, 2, 3)],
+        "km_n": [_M, 10 * _M],
+        "km_rules": [4, 16, 64],
+        "km_model_n": [_M],
+        "pyit2fls_n": (500, 50),
+        "numpy_max_n": _M,
+        "trials": [PAPER_TRIALS, 10 * PAPER_TRIALS, 100 * PAPER_TRIALS],
+        "sweep": "full",
+        "sim_trials": [150, 1024, 16384],
+        "fit": {"n": 20_000, "epochs": None},
+        "runs": 5,
+        "budget_s": 30.0,
+    },
 }
 
 
@@ -80,7 +114,7 @@ def _numpy_chunked(fn: Callable, rows_per_chunk: int, *arrays):
     """``fn(*chunks)`` over row chunks (the reference materialises per-sample temporaries);
     outputs (an array or a tuple of arrays) concatenated."""
     n = arrays[0].shape[0]
-    parts = [fn(*(a[i:i + rows_per_chunk] for a in arrays)) for i in range(0, n, rows_per_chunk)]
+    parts = [fn(*(a[i : i + rows_per_chunk] for a in arrays)) for i in range(0, n, rows_per_chunk)]
     if isinstance(parts[0], tuple):
         return tuple(np.concatenate(a) for a in zip(*parts))
     return np.concatenate(parts)
@@ -92,16 +126,33 @@ def _numpy_chunk(params: fuzzyjax.Params) -> int:
     return max(1000, 2**25 // max(params.n_rules * params.n_premise, p * params.n_premise, p * params.n_signal))
 
 
-def _model_row(workload: str, variant: str, n: int, rules: int, degree: int, size: dict, *,
-                type_reduction: str, numpy_fn: Callable, pyit2fls_n: int = 0) -> dict:
+def _model_row(
+    workload: str,
+    variant: str,
+    n: int,
+    rules: int,
+    degree: int,
+    size: dict,
+    *,
+    type_reduction: str,
+    numpy_fn: Callable,
+    pyit2fls_n: int = 0,
+) -> dict:
     """One model-evaluation row: ``fuzzyjax.predict`` vs the NumPy model (and pyit2fls' TSK)."""
     z0, u0, _ = problems.spring_damper(min(n, 10_000))
     params = dataclasses.replace(problems.random_params(z0, u0, rules, degree), type_reduction=type_reduction)
     z_spec = jax.ShapeDtypeStruct((n, z0.shape[1]), z0.dtype)
     u_spec = jax.ShapeDtypeStruct((n, u0.shape[1]), u0.dtype)
     compiled, compile_s = compile_aot(fuzzyjax.predict, specs(params), z_spec, u_spec)
-    row = new_row(workload, variant, n=n, rules=rules, degree=degree, compile_s=compile_s,
-               xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20))
+    row = new_row(
+        workload,
+        variant,
+        n=n,
+        rules=rules,
+        degree=degree,
+        compile_s=compile_s,
+        xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20),
+    )
     if note := too_big(compiled):
         return {**row, "note": note}
     with PeakMemory() as mem:
@@ -112,8 +163,11 @@ def _model_row(workload: str, variant: str, n: int, rules: int, degree: int, siz
     z_np, u_np = np.asarray(z, np.float64), np.asarray(u, np.float64)
     errs, notes = [], []
     if n <= size["numpy_max_n"]:
-        numpy_s, _, want = repeat(lambda: _numpy_chunked(functools.partial(numpy_fn, p_np), _numpy_chunk(params),
-                                                         z_np, u_np), size["runs"], size["budget_s"])
+        numpy_s, _, want = repeat(
+            lambda: _numpy_chunked(functools.partial(numpy_fn, p_np), _numpy_chunk(params), z_np, u_np),
+            size["runs"],
+            size["budget_s"],
+        )
         row.update(numpy_s=numpy_s, vs_numpy=numpy_s / wall_s)
         errs.append(_rel_err(got, want))
     else:
@@ -135,8 +189,16 @@ def _model_row(workload: str, variant: str, n: int, rules: int, degree: int, siz
 def inference(size: dict) -> Iterator[dict]:
     target = {"cpu": 3.0, "gpu": 50.0}.get(jax.default_backend())
     for n, rules, degree in size["inference"]:
-        row = _model_row("inference", "b_weighted", n, rules, degree, size, type_reduction="b_weighted",
-                          numpy_fn=ref.predict_b_weighted)
+        row = _model_row(
+            "inference",
+            "b_weighted",
+            n,
+            rules,
+            degree,
+            size,
+            type_reduction="b_weighted",
+            numpy_fn=ref.predict_b_weighted,
+        )
         if target and n == _M and "vs_numpy" in row:
             set_target(row, f">={target:g}x numpy", row["vs_numpy"] >= target)
         yield row
@@ -155,15 +217,30 @@ def km(size: dict) -> Iterator[dict]:
         for rules in size["km_rules"]:
             yield _km_type_reduction(n, rules, size, n_tr, pyref)
     for n in size["km_model_n"]:
-        yield _model_row("km", "model", n, 16 if n > 10_000 else 4, 1, size, type_reduction="km",
-                          numpy_fn=_km_centre, pyit2fls_n=n_model)
+        yield _model_row(
+            "km",
+            "model",
+            n,
+            16 if n > 10_000 else 4,
+            1,
+            size,
+            type_reduction="km",
+            numpy_fn=_km_centre,
+            pyit2fls_n=n_model,
+        )
 
 
 def _km_type_reduction(n: int, rules: int, size: dict, n_ref: int, pyref) -> dict:
     spec = jax.ShapeDtypeStruct((n, rules), jnp.float32)
     compiled, compile_s = compile_aot(karnik_mendel, spec, spec, spec)
-    row = new_row("km", "type_reduction", n=n, rules=rules, compile_s=compile_s,
-               xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20))
+    row = new_row(
+        "km",
+        "type_reduction",
+        n=n,
+        rules=rules,
+        compile_s=compile_s,
+        xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20),
+    )
     if note := too_big(compiled):
         return {**row, "note": note}
     host = problems.random_intervals(n, rules)
@@ -175,13 +252,23 @@ def _km_type_reduction(n: int, rules: int, size: dict, n_ref: int, pyref) -> dic
     want = pyref.km_intervals(*(a[:k] for a in host))
     per_sample = (time.perf_counter() - tic) / k
     m = min(n, size["numpy_max_n"])
-    numpy_s, _, _ = repeat(lambda: ref.karnik_mendel_iterative(*(a[:m].astype(np.float64) for a in host)),
-                           size["runs"], size["budget_s"])
+    numpy_s, _, _ = repeat(
+        lambda: ref.karnik_mendel_iterative(*(a[:m].astype(np.float64) for a in host)), size["runs"], size["budget_s"]
+    )
     got = np.stack([np.asarray(y_l)[:k], np.asarray(y_r)[:k]], 1)
-    row.update(wall_s=wall_s, runs=runs, peak_mem_mb=mem.mb, throughput=n / wall_s, unit="samples/s",
-               numpy_s=numpy_s * n / m, vs_numpy=numpy_s * n / m / wall_s, pyit2fls_s=per_sample * n,
-               vs_pyit2fls=per_sample * n / wall_s, max_err=_rel_err(got, want),
-               note=f"pyit2fls timed on {k} samples" + (f", numpy on {m}" if m < n else "") + ", scaled to N")
+    row.update(
+        wall_s=wall_s,
+        runs=runs,
+        peak_mem_mb=mem.mb,
+        throughput=n / wall_s,
+        unit="samples/s",
+        numpy_s=numpy_s * n / m,
+        vs_numpy=numpy_s * n / m / wall_s,
+        pyit2fls_s=per_sample * n,
+        vs_pyit2fls=per_sample * n / wall_s,
+        max_err=_rel_err(got, want),
+        note=f"pyit2fls timed on {k} samples" + (f", numpy on {m}" if m < n else "") + ", scaled to N",
+    )
     set_target(row, ">=1000x pyit2fls", row["vs_pyit2fls"] >= 1000)
     return row
 
@@ -208,19 +295,35 @@ def _lstsq_row(trials: int, mode: str, cfg: LstsqConfig, size: dict) -> dict:
         z_std, u_std = (z - params.scaler.z_mean) / params.scaler.z_scale, u / params.scaler.u_scale
         feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, params.degree)
         firing = jax.vmap(normalized_firing_one, in_axes=(None, 0))(params, z)
-        return lstsq.fit_rule_coefficients(feats, y, firing, w, mode=mode, ridge=cfg.ridge,
-                                           huber_delta=cfg.huber_delta, iters=cfg.irls_iters)
+        return lstsq.fit_rule_coefficients(
+            feats, y, firing, w, mode=mode, ridge=cfg.ridge, huber_delta=cfg.huber_delta, iters=cfg.irls_iters
+        )
 
     w = jnp.ones((n,), z.dtype)
     compiled, compile_s = compile_aot(init, *specs((params, z, u, y, w)))
-    row = new_row("lstsq", mode, n=n, rules=LS_RULES, degree=1, trials=trials, compile_s=compile_s,
-               xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20))
+    row = new_row(
+        "lstsq",
+        mode,
+        n=n,
+        rules=LS_RULES,
+        degree=1,
+        trials=trials,
+        compile_s=compile_s,
+        xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20),
+    )
     if note := too_big(compiled):
         return {**row, "note": note}
     with PeakMemory() as mem:
         wall_s, runs, _ = repeat(lambda: compiled(params, z, u, y, w), size["runs"], size["budget_s"])
-    return {**row, "wall_s": wall_s, "runs": runs, "peak_mem_mb": mem.mb, "throughput": n / wall_s,
-            "unit": "samples/s", "note": f"{cfg.irls_iters} Huber-IRLS iterations, ridge {cfg.ridge:g}"}
+    return {
+        **row,
+        "wall_s": wall_s,
+        "runs": runs,
+        "peak_mem_mb": mem.mb,
+        "throughput": n / wall_s,
+        "unit": "samples/s",
+        "note": f"{cfg.irls_iters} Huber-IRLS iterations, ridge {cfg.ridge:g}",
+    }
 
 
 def epoch(size: dict) -> Iterator[dict]:
@@ -236,11 +339,26 @@ def _epoch_row(trials: int, cfg: FinetuneConfig, size: dict) -> dict:
     batch = Batch(z, u, y, jnp.where(held, 0.0, 1.0), jnp.where(held, 1.0, 0.0))
     state = init_state(params, batch, jax.random.key(1), cfg)
     compiled, compile_s = compile_aot(lambda s, b: run_epochs(s, b, 1, cfg), *specs((state, batch)))
-    row = new_row("epoch", f"{cfg.optimizer} full-batch", n=n, rules=LS_RULES, degree=1, trials=trials,
-                  compile_s=compile_s, xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20))
+    row = new_row(
+        "epoch",
+        f"{cfg.optimizer} full-batch",
+        n=n,
+        rules=LS_RULES,
+        degree=1,
+        trials=trials,
+        compile_s=compile_s,
+        xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20),
+    )
     if note := too_big(compiled):
         return {**row, "note": note}
     with PeakMemory() as mem:
         wall_s, runs, _ = repeat(lambda: compiled(state, batch), size["runs"], size["budget_s"])
-    return {**row, "wall_s": wall_s, "runs": runs, "peak_mem_mb": mem.mb, "throughput": n / wall_s,
-            "unit": "samples/s", "note": "one gradient step + validation loss"}
+    return {
+        **row,
+        "wall_s": wall_s,
+        "runs": runs,
+        "peak_mem_mb": mem.mb,
+        "throughput": n / wall_s,
+        "unit": "samples/s",
+        "note": "one gradient step + validation loss",
+    }

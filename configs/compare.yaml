@@ -17,7 +17,7 @@ robustness:                        # corruption of the training forces only
   outlier_fraction: 0.05
   outlier_scale: 10.0              # [N]
 output: results/compare
-fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.baselines)
+fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.force.models)
   clustering:
     n_rules: 6                     # fixed: the vmapped sweep needs one rule count
     fcm_m: 1.5                     # m = 2 makes FCM memberships uniform in the 9-D premise (all rules equal)

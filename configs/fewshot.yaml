@@ -15,7 +15,7 @@ sweep:
     degrees: [0, 1]                # polynomial models only (T-S and LKV are degree 0)
     ridges: [1.0e-3, 1.0e-1]
     val_trials: 0.2                # training trials that stop a fit early
-fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.baselines)
+fit:                               # the IT2 PFMBL config; baselines derive from it (fuzzyjax.force.models)
   clustering:
     n_rules: 6                     # fixed: the vmapped sweep needs one rule count
     fcm_m: 1.5                     # m = 2 makes FCM memberships uniform in the 9-D premise (all rules equal)

@@ -1,5 +1,5 @@
 # Shared-control peg transfer: `fuzzyjax partner configs/partner.yaml`.
-# Scene, operators and partner defaults are in fuzzyjax/partner.py and fuzzyjax/sim/.
+# Scene, operators and partner defaults are in fuzzyjax/partner/policy.py and fuzzyjax/sim/.
 scene:
   duration: 36.0          # episode length [s]; the paper's task took up to 27 s
   peg_jitter: 0.015       # pegs placed uniformly ±15 mm around their nominal positions

@@ -1,6 +1,6 @@
 # Paper-size finger-pressing data set: 3 depth levels × 50 trials = 150,
 # 2 s each, physics at 1 ms, stored at ΔT = 10 ms.  SI units throughout (m, s, kg, N).
-# Keys not given take the defaults of fuzzyjax.sim.config.PressingConfig.
+# Keys not given take the defaults of fuzzyjax.sim.pressing.config.PressingConfig.
 trials:
   per_level: 50          # trials per depth level (shallow, medium, deep)
   duration: 2.0          # [s]

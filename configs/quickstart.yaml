@@ -1,7 +1,7 @@
 # Quickstart training run (about 2 minutes on a 2-core CPU):
 #   fuzzyjax train configs/quickstart.yaml --record
 # Writes runs/quickstart/{config.yaml,checkpoints/,model/,metrics.json,recording.rrd}.
-# Keys not given take the defaults of fuzzyjax.run_config.TrainConfig.
+# Keys not given take the defaults of fuzzyjax.cli.run_config.TrainConfig.
 data:
   path: data/pressing_small.npz      # simulated from `simulate` with `seed` if missing
   simulate: configs/pressing_small.yaml  # 3 depth levels x 4 trials

@@ -2,7 +2,7 @@
 
     python experiments/compare.py configs/compare.yaml [--set seeds=3 ...]
 
-The protocol is :func:`fuzzyjax.protocols.run_compare`: for every model, mean +- std over seeds
+The protocol is :func:`fuzzyjax.force.protocols.run_compare`: for every model, mean +- std over seeds
 of SRMSE and SMAE on the test trials, overall and per depth, with the measured training forces
 and with corrupted ones (extra noise and outliers; testing always against the measured forces).
 Writes ``summary.md``, ``summary.csv``, ``summary.json``, ``paired.json`` (the IT2 model against each
@@ -12,7 +12,7 @@ resolved config to ``output``. Same as ``fuzzyjax compare CONFIG``.
 
 import sys
 
-from fuzzyjax.cli import main
+from fuzzyjax.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["compare", *sys.argv[1:]]))

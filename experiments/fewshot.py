@@ -2,7 +2,7 @@
 
     python experiments/fewshot.py configs/fewshot.yaml [--set sweep.seeds=3 ...]
 
-The protocol is :func:`fuzzyjax.protocols.run_fewshot`: stratified splits by trial from each seed,
+The protocol is :func:`fuzzyjax.force.protocols.run_fewshot`: stratified splits by trial from each seed,
 every model's whole sweep as one vectorised computation. Writes ``points.csv``, ``paired.csv`` and
 ``paired.md`` (per fraction, the IT2 model against each baseline, paired by seed), ``fewshot.png``,
 ``timing.json`` and the resolved config to ``sweep.output``. Same as ``fuzzyjax sweep CONFIG``.
@@ -10,7 +10,7 @@ every model's whole sweep as one vectorised computation. Writes ``points.csv``, 
 
 import sys
 
-from fuzzyjax.cli import main
+from fuzzyjax.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["sweep", *sys.argv[1:]]))

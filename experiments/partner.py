@@ -2,7 +2,7 @@
 
     python experiments/partner.py configs/partner.yaml [--set episodes=20 ...]
 
-The protocol is :func:`fuzzyjax.partner_protocol.run_partner`: demonstrations by operators A
+The protocol is :func:`fuzzyjax.partner.protocol.run_partner`: demonstrations by operators A
 and B, IT2 PFMBL partner models (and the type-1 polynomial and T-S baselines), the closed loop
 with the unseen operator C, and the same episodes with C driving both hands alone. Writes
 ``summary.json``, ``fig4ab_demonstration.png``, ``fig4cd_closed_loop.png`` and
@@ -11,7 +11,7 @@ with the unseen operator C, and the same episodes with C driving both hands alon
 
 import sys
 
-from fuzzyjax.cli import main
+from fuzzyjax.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["partner", *sys.argv[1:]]))

@@ -6,23 +6,69 @@ Public API::
     y_hat = fuzzyjax.predict(params, z, u)            # (N, m)
     lo, hi = fuzzyjax.predict_interval(params, z, u)  # Karnik–Mendel band, each (N, m)
     z, u = fuzzyjax.dynamics_inputs(x, v, dt)         # the paper's premise / signal vectors
+    params = fuzzyjax.fit(z, y, config=fuzzyjax.FitConfig(select=fuzzyjax.SelectConfig()), groups=g)
+    fuzzyjax.save_model("model", params, config)      # and fuzzyjax.load_model("model")
+    trials = fuzzyjax.simulate("configs/pressing.yaml", key=0)  # MJX pressing data set
+
+``fit_rules`` is the jit- and vmap-able core of ``fit`` for many fits at once. The library logs
+through ``logging.getLogger("fuzzyjax")`` (progress at INFO); it prints nothing itself.
 """
 
+import logging
 from importlib.metadata import PackageNotFoundError, version
 
-from . import clustering, lstsq, membership, model, polynomial, select
-from .config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, ModelConfig, SelectConfig
-from .fit import FitInfo, Penalty, fit, fit_rules, initial_centres
-from .model import Params, predict, predict_interval
-from .polynomial import dynamics_inputs
+from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, ModelConfig, SelectConfig
+from fuzzyjax.fit import FitInfo, fit, fit_rules, initial_centres
+from fuzzyjax.model import Params, predict, predict_interval
+from fuzzyjax.polynomial import dynamics_inputs
+from fuzzyjax.schema import ConfigError, load_config
 
 try:
     __version__ = version("fuzzyjax")
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
+logging.getLogger("fuzzyjax").addHandler(logging.NullHandler())
+
+# loaded when first used: fitting needs neither MuJoCo nor orbax
+_LAZY = {
+    "PressingConfig": "fuzzyjax.sim",
+    "Trials": "fuzzyjax.sim",
+    "simulate": "fuzzyjax.sim",
+    "save_model": "fuzzyjax.checkpoint",
+    "load_model": "fuzzyjax.checkpoint",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'fuzzyjax' has no attribute {name!r}")
+
+
 __all__ = [
-    "ClusteringConfig", "FinetuneConfig", "FitConfig", "FitInfo", "LstsqConfig", "ModelConfig", "Penalty",
-    "Params", "SelectConfig", "clustering", "dynamics_inputs", "fit", "fit_rules", "initial_centres", "lstsq",
-    "membership", "model", "polynomial", "predict", "predict_interval", "select", "__version__",
+    "ClusteringConfig",
+    "ConfigError",
+    "FinetuneConfig",
+    "FitConfig",
+    "FitInfo",
+    "LstsqConfig",
+    "ModelConfig",
+    "Params",
+    "PressingConfig",
+    "SelectConfig",
+    "Trials",
+    "__version__",
+    "dynamics_inputs",
+    "fit",
+    "fit_rules",
+    "initial_centres",
+    "load_config",
+    "load_model",
+    "predict",
+    "predict_interval",
+    "save_model",
+    "simulate",
 ]

@@ -34,10 +34,11 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
-from .membership import MEMBERSHIPS
-from .model import TYPE_REDUCTIONS, Params, Scaler
-from .polynomial import MAX_DEGREE
-from .train import TrainState
+from fuzzyjax.membership import MEMBERSHIPS
+from fuzzyjax.model import Params, Scaler
+from fuzzyjax.polynomial import MAX_DEGREE
+from fuzzyjax.train import TrainState
+from fuzzyjax.type_reduction import TYPE_REDUCTIONS
 
 STATE_FORMAT = "fuzzyjax.train_state/1"
 MODEL_FORMAT = "fuzzyjax.model/1"
@@ -110,6 +111,7 @@ def _differences(saved: Any, given: Any, prefix: str = "") -> list[str]:
 
 # --- PRNG keys: typed keys cannot be serialised, their raw key data (uint32) can -----------------
 
+
 def _is_key(leaf) -> bool:
     return jnp.issubdtype(leaf.dtype, jax.dtypes.prng_key)
 
@@ -129,6 +131,7 @@ def _without_keys(tree):
 
 def _with_keys(tree, impls: dict[str, str]):
     """Inverse of :func:`_without_keys`."""
+
     def wrap(path, leaf):
         impl = impls.get(jax.tree_util.keystr(path))
         return leaf if impl is None else jax.random.wrap_key_data(leaf, impl=impl)
@@ -137,6 +140,7 @@ def _with_keys(tree, impls: dict[str, str]):
 
 
 # --- layout: what a folder holds, checked before orbax reads any array ---------------------------
+
 
 def _static_fields(params: Params) -> dict:
     return {f.name: getattr(params, f.name) for f in dataclasses.fields(Params) if f.metadata.get("static")}
@@ -180,11 +184,12 @@ def _read(where: Path, restore, **items) -> Any:
     try:
         # a missing item is a KeyError, damaged array files a tensorstore ValueError, bad JSON ...
         return restore(args=ocp.args.Composite(**items))
-    except Exception as err:  # noqa: BLE001 - every failure mode of a damaged folder ends here
+    except Exception as err:
         _fail(where, f"incomplete or corrupt checkpoint ({_summary(err)})")
 
 
 # --- training state -----------------------------------------------------------------------------
+
 
 def latest_step(directory) -> int | None:
     """The newest complete step in ``directory`` (``None`` if there is none or no folder)."""
@@ -206,8 +211,11 @@ def save_train_state(directory, state: TrainState, config: dict, *, keep: int = 
     if keep < 1:
         raise ValueError(f"keep: must be >= 1, got {keep}")
     if np.ndim(state.step) != 0:
-        _fail(directory, f"state.step must be a scalar, got shape {np.shape(state.step)}; "
-                         "save the members of a vmapped state one by one")
+        _fail(
+            directory,
+            f"state.step must be a scalar, got shape {np.shape(state.step)}; "
+            "save the members of a vmapped state one by one",
+        )
     step = int(state.step)
     config = _json_ready(config, directory)
     raw, impls = _without_keys(state)
@@ -215,13 +223,18 @@ def save_train_state(directory, state: TrainState, config: dict, *, keep: int = 
     with _manager(directory, keep) as m:
         latest = m.latest_step()
         if latest is not None and step <= latest:
-            _fail(directory, f"step {step} is not after the latest saved step {latest}; "
-                             "resume from it or use a new folder")
+            _fail(
+                directory,
+                f"step {step} is not after the latest saved step {latest}; resume from it or use a new folder",
+            )
         try:
-            m.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(raw),
-                                                 config=ocp.args.JsonSave(config),
-                                                 layout=ocp.args.JsonSave(layout)))
-        except Exception as err:  # noqa: BLE001 - report the folder, not orbax internals
+            m.save(
+                step,
+                args=ocp.args.Composite(
+                    state=ocp.args.StandardSave(raw), config=ocp.args.JsonSave(config), layout=ocp.args.JsonSave(layout)
+                ),
+            )
+        except Exception as err:
             _fail(directory / str(step), f"saving failed ({_summary(err)})")
     return directory / str(step)
 
@@ -237,8 +250,9 @@ def _pick_step(directory: Path, steps: list[int], step: int | None) -> int:
     return step
 
 
-def restore_train_state(directory, like: TrainState, step: int | None = None, *,
-                        config: dict | None = None) -> TrainState:
+def restore_train_state(
+    directory, like: TrainState, step: int | None = None, *, config: dict | None = None
+) -> TrainState:
     """Restore the state saved at ``step`` (default: the latest complete one) in ``directory``.
 
     ``like`` (e.g. :func:`fuzzyjax.train.init_state` for the same data and config) gives the
@@ -267,6 +281,7 @@ def restore_train_state(directory, like: TrainState, step: int | None = None, *,
 
 
 # --- trained models -----------------------------------------------------------------------------
+
 
 def _is_model_folder(directory: Path) -> bool:
     try:
@@ -301,10 +316,15 @@ def save_model(directory, params: Params, config: dict) -> Path:
     target = fresh if directory.exists() else directory
     with _checkpointer() as c:
         try:
-            c.save(target, args=ocp.args.Composite(params=ocp.args.StandardSave(params),
-                                                   config=ocp.args.JsonSave(config),
-                                                   layout=ocp.args.JsonSave(layout)))
-        except Exception as err:  # noqa: BLE001 - report the folder, not orbax internals
+            c.save(
+                target,
+                args=ocp.args.Composite(
+                    params=ocp.args.StandardSave(params),
+                    config=ocp.args.JsonSave(config),
+                    layout=ocp.args.JsonSave(layout),
+                ),
+            )
+        except Exception as err:
             _fail(directory, f"saving failed ({_summary(err)})")
     if target == fresh:
         _replace_folder(fresh, directory)
@@ -332,8 +352,11 @@ def _abstract_params(where: Path, layout: dict) -> Params:
         return jax.ShapeDtypeStruct(tuple(leaves[path]["shape"]), np.dtype(leaves[path]["dtype"]), sharding=device)
 
     scaler = Scaler(**{f.name: spec(f".scaler.{f.name}") for f in dataclasses.fields(Scaler)})
-    arrays = {f.name: spec(f".{f.name}") for f in dataclasses.fields(Params)
-              if not f.metadata.get("static") and f.name != "scaler"}
+    arrays = {
+        f.name: spec(f".{f.name}")
+        for f in dataclasses.fields(Params)
+        if not f.metadata.get("static") and f.name != "scaler"
+    }
     return Params(**arrays, scaler=scaler, **_check_static(where, layout.get("static")))
 
 

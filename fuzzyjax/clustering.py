@@ -128,8 +128,7 @@ def subtractive(
         raise ValueError(f"squash must be > 0; got {squash}")
     if not 0.0 <= reject_ratio <= accept_ratio <= 1.0:
         raise ValueError(
-            "need 0 <= reject_ratio <= accept_ratio <= 1; "
-            f"got accept_ratio={accept_ratio}, reject_ratio={reject_ratio}"
+            f"need 0 <= reject_ratio <= accept_ratio <= 1; got accept_ratio={accept_ratio}, reject_ratio={reject_ratio}"
         )
     if max_clusters is not None and (int(max_clusters) != max_clusters or max_clusters < 1):
         raise ValueError(f"max_clusters must be a positive integer or None; got {max_clusters}")
@@ -282,9 +281,7 @@ def fuzzy_cmeans(
     w = _as_weights(weights, n, dtype)
     n_points = n if (weights is None or _is_traced(w)) else int(jnp.sum(w > 0))
     if n_clusters > n_points:
-        raise ValueError(
-            f"n_clusters={n_clusters} exceeds the number of points with nonzero weight ({n_points})"
-        )
+        raise ValueError(f"n_clusters={n_clusters} exceeds the number of points with nonzero weight ({n_points})")
 
     if init is None:
         if key is None:
@@ -348,9 +345,7 @@ def fcm_objective(data, centres, memberships, m=2.0, weights=None) -> jax.Array:
     return jnp.sum(w[:, None] * u**m * _sq_dists(data, centres))
 
 
-def cluster_spreads(
-    data, centres, memberships, m=2.0, weights=None, min_spread=1e-3
-) -> jax.Array:
+def cluster_spreads(data, centres, memberships, m=2.0, weights=None, min_spread=1e-3) -> jax.Array:
     """Per-cluster, per-dimension membership-weighted standard deviations.
 
     σ_jd = sqrt(Σ_i w_i u_ij^m (x_id − c_jd)² / Σ_i w_i u_ij^m), floored at `min_spread`.

@@ -17,11 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import clustering, lstsq
-from .config import FinetuneConfig, FitConfig
-from .model import Params, Scaler, init_params, normalized_firing_one
-from .polynomial import consequent_features, monomial_exponents, n_monomials
-from .train import Batch, TrainState, finetune, stopping_weights
+from fuzzyjax import clustering, lstsq
+from fuzzyjax.config import FinetuneConfig, FitConfig
+from fuzzyjax.model import Params, Scaler, init_params, normalized_firing_one
+from fuzzyjax.polynomial import consequent_features, monomial_exponents, n_monomials
+from fuzzyjax.train import Batch, TrainState, finetune, stopping_weights
 
 
 class Penalty(NamedTuple):
@@ -109,9 +109,19 @@ def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
     scaler = fit_scaler(z, z[:, :1], z[:, :1], w)
     z_std = np.asarray((z - scaler.z_mean) / scaler.z_scale)
     seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
-    return jnp.asarray(clustering.subtractive(
-        z_std, c.radius, squash=c.squash, accept_ratio=c.accept_ratio, reject_ratio=c.reject_ratio,
-        max_clusters=c.max_rules, weights=np.asarray(w), seed=seed), z.dtype)
+    return jnp.asarray(
+        clustering.subtractive(
+            z_std,
+            c.radius,
+            squash=c.squash,
+            accept_ratio=c.accept_ratio,
+            reject_ratio=c.reject_ratio,
+            max_clusters=c.max_rules,
+            weights=np.asarray(w),
+            seed=seed,
+        ),
+        z.dtype,
+    )
 
 
 def split_validation(weights, val_weights, key, cfg: FinetuneConfig):
@@ -122,8 +132,7 @@ def split_validation(weights, val_weights, key, cfg: FinetuneConfig):
         return weights, val_weights
     held = jax.random.uniform(key, weights.shape) < cfg.val_fraction
     use_split = jnp.sum(val_weights) == 0
-    return (jnp.where(use_split & held, 0.0, weights),
-            jnp.where(use_split, jnp.where(held, weights, 0.0), val_weights))
+    return (jnp.where(use_split & held, 0.0, weights), jnp.where(use_split, jnp.where(held, weights, 0.0), val_weights))
 
 
 def fit_weights(weights, val_weights, key, config: FitConfig) -> tuple[jax.Array, jax.Array]:
@@ -132,8 +141,18 @@ def fit_weights(weights, val_weights, key, config: FitConfig) -> tuple[jax.Array
     return split_validation(weights, val_weights, jax.random.split(key)[0], config.finetune)
 
 
-def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
-                  stop_rows: int | None = None, penalty: Penalty | None = None):
+def initial_model(
+    z,
+    y,
+    u,
+    weights,
+    val_weights,
+    centres0,
+    key,
+    config: FitConfig,
+    stop_rows: int | None = None,
+    penalty: Penalty | None = None,
+):
     """The LS-initialised model and its training data, the stages of :func:`fit_rules` before
     fine-tuning (same arguments). Returns ``(ls_params, batch, train_key, info)``: the model
     after clustering and the LS of the consequents, the :class:`fuzzyjax.train.Batch` that
@@ -144,8 +163,9 @@ def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfi
     scaler = fit_scaler(z, u, y, all_w)
     z_std = (z - scaler.z_mean) / scaler.z_scale
 
-    centres, memb = clustering.fuzzy_cmeans(z_std, centres0.shape[0], c.fcm_m, tol=c.fcm_tol,
-                                            max_iter=c.fcm_max_iter, init=centres0, weights=all_w)
+    centres, memb = clustering.fuzzy_cmeans(
+        z_std, centres0.shape[0], c.fcm_m, tol=c.fcm_tol, max_iter=c.fcm_max_iter, init=centres0, weights=all_w
+    )
     spread = c.spread_scale * clustering.cluster_spreads(z_std, centres, memb, c.fcm_m, weights=all_w)
     if mc.membership == "gauss_std":
         sigma, unc = spread * (1.0 - c.uncertainty), 2.0 * c.uncertainty * spread
@@ -153,30 +173,59 @@ def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfi
         sigma, unc = spread, c.uncertainty * spread
 
     train_w, val_w = fit_weights(weights, val_weights, key, config)
-    pen = coefficient_penalty(z.shape[1], mc.degree, u.shape[1],
-                              config_penalty(config, z.dtype) if penalty is None else penalty).astype(z.dtype)
+    pen = coefficient_penalty(
+        z.shape[1], mc.degree, u.shape[1], config_penalty(config, z.dtype) if penalty is None else penalty
+    ).astype(z.dtype)
 
     k = n_monomials(z.shape[1], mc.degree) * u.shape[1]
     theta0 = jnp.zeros((centres.shape[0], y.shape[1], k), z.dtype)
-    params = init_params(centres, sigma, unc, theta0, scaler, membership_kind=mc.membership,
-                         degree=mc.degree, type_reduction=mc.type_reduction, b_per_output=mc.b_per_output)
+    params = init_params(
+        centres,
+        sigma,
+        unc,
+        theta0,
+        scaler,
+        membership_kind=mc.membership,
+        degree=mc.degree,
+        type_reduction=mc.type_reduction,
+        b_per_output=mc.b_per_output,
+    )
     firing = jax.vmap(normalized_firing_one, in_axes=(None, 0))(params, z)
     u_std = u / scaler.u_scale
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, mc.degree)
-    theta = lstsq.fit_rule_coefficients(feats, y / scaler.y_scale, firing, train_w, mode=lc.mode,
-                                        ridge=pen, huber_delta=lc.huber_delta, iters=lc.irls_iters)
+    theta = lstsq.fit_rule_coefficients(
+        feats,
+        y / scaler.y_scale,
+        firing,
+        train_w,
+        mode=lc.mode,
+        ridge=pen,
+        huber_delta=lc.huber_delta,
+        iters=lc.irls_iters,
+    )
     ls_params = dataclasses.replace(params, theta=theta)
     info = dict(effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params)
     batch = Batch(z, u, y, train_w, val_w, penalty=pen)
     if stop_rows is not None:
-        batch = batch._replace(stop_rows=jnp.nonzero(stopping_weights(train_w, val_w) > 0, size=stop_rows,
-                                                     fill_value=z.shape[0])[0])
+        batch = batch._replace(
+            stop_rows=jnp.nonzero(stopping_weights(train_w, val_w) > 0, size=stop_rows, fill_value=z.shape[0])[0]
+        )
     return ls_params, batch, k_train, info
 
 
 @functools.partial(jax.jit, static_argnames=("config", "stop_rows"))
-def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
-              stop_rows: int | None = None, penalty: Penalty | None = None) -> tuple[Params, FitInfo]:
+def fit_rules(
+    z,
+    y,
+    u,
+    weights,
+    val_weights,
+    centres0,
+    key,
+    config: FitConfig,
+    stop_rows: int | None = None,
+    penalty: Penalty | None = None,
+) -> tuple[Params, FitInfo]:
     """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
 
     ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)``; ``weights, val_weights: (N,)`` training and
@@ -189,12 +238,39 @@ def fit_rules(z, y, u, weights, val_weights, centres0, key, config: FitConfig,
     ``penalty``: the consequent penalty strengths (``None``: ``config.lstsq``'s), in the LS and
     in the training objective.
     """
-    ls_params, batch, k_train, info = initial_model(z, y, u, weights, val_weights, centres0, key, config,
-                                                    stop_rows, penalty)
+    ls_params, batch, k_train, info = initial_model(
+        z, y, u, weights, val_weights, centres0, key, config, stop_rows, penalty
+    )
     if config.finetune.epochs == 0:
         return ls_params, FitInfo(train_state=None, **info)
     state = finetune(ls_params, batch, k_train, config.finetune, config.lstsq)
     return state.best_params, FitInfo(train_state=state, **info)
+
+
+def stage_keys(key) -> tuple[jax.Array, jax.Array]:
+    """``(k_struct, k_fit)`` of a fit's ``key``: the initial centres' key and :func:`fit_rules`'
+    key. Every fit derives its keys this way (:func:`fit`, :func:`start_fit`, :func:`fit_point`),
+    so a seed gives the same model through the API, the CLI and a sweep."""
+    return jax.random.split(key)
+
+
+def fit_point(z, y, u, weights, val_weights, key, config: FitConfig, stop_rows: int | None = None):
+    """:func:`fit`'s stages for a fixed ``clustering.n_rules``, jit- and vmap-able (a sweep point).
+    Same arguments as :func:`fit_rules`, with ``key`` in place of the centres; returns its
+    ``(params, info)``."""
+    k_struct, k_fit = stage_keys(key)
+    centres0 = sample_centres(z, weights + val_weights, config.clustering.n_rules, k_struct)
+    return fit_rules(z, y, u, weights, val_weights, centres0, k_fit, config, stop_rows)
+
+
+def start_fit(z, y, u, weights, val_weights, key, config: FitConfig):
+    """:func:`fit`'s stages before fine-tuning: ``(ls_params, batch, train_key, info)`` of
+    :func:`initial_model`, for a caller that fine-tunes in pieces (the CLI runner's
+    checkpoints). Fine-tuning ``ls_params`` on ``batch`` with ``train_key`` gives :func:`fit`'s
+    model for the same ``key``."""
+    k_struct, k_fit = stage_keys(key)
+    centres0 = initial_centres(z, weights + val_weights, config, k_struct)
+    return jax.jit(initial_model, static_argnames="config")(z, y, u, weights, val_weights, centres0, k_fit, config)
 
 
 def _as_key(key):
@@ -240,8 +316,18 @@ def check_data(z, y, u=None, weights=None, val_weights=None, dtype=None):
     return z, y, u, ws[0], ws[1]
 
 
-def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weights=None, groups=None,
-        key=0, return_info: bool = False):
+def fit(
+    z,
+    y,
+    u=None,
+    *,
+    config: FitConfig | None = None,
+    weights=None,
+    val_weights=None,
+    groups=None,
+    key=0,
+    return_info: bool = False,
+):
     """Fit an IT2 polynomial fuzzy model: clustering, robust LS initialisation, training.
 
     ``z: (N, d)`` premises, ``y: (N,)`` or ``(N, m)`` targets, ``u: (N, q)`` signal vector
@@ -253,9 +339,9 @@ def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weig
     ``key``: a PRNG key or an int seed. Returns :class:`Params` (and :class:`FitInfo` if
     ``return_info``; with ``config.select``, ``info.selection`` has every candidate's score).
     """
-    from . import select
+    from fuzzyjax import select
 
-    config = (config or FitConfig()).validate()
+    config = config or FitConfig()
     z, y, u, w, vw = check_data(z, y, u, weights, val_weights)
     key = _as_key(key)
     codes = None if groups is None else select.group_codes(groups, z.shape[0])
@@ -264,8 +350,9 @@ def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weig
     selection = None
     if config.select is not None:
         k_select, key = jax.random.split(key)
-        selection = select.cross_validate(z, y, u, w, np.arange(z.shape[0]) if codes is None else codes, config,
-                                          k_select)
+        selection = select.cross_validate(
+            z, y, u, w, np.arange(z.shape[0]) if codes is None else codes, config, k_select
+        )
         config = selection.config
     if codes is not None and config.finetune.epochs > 0 and config.finetune.val_fraction > 0:
         seed = int(jax.random.randint(jax.random.fold_in(key, 1), (), 0, 2**31 - 1))
@@ -275,7 +362,7 @@ def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weig
     n_rules = config.clustering.n_rules
     if n_rules is not None and n_rules > n_active:
         raise ValueError(f"clustering.n_rules: {n_rules} rules need at least as many selected samples, got {n_active}")
-    k_struct, k_fit = jax.random.split(key)
+    k_struct, k_fit = stage_keys(key)
     centres0 = initial_centres(z, w + vw, config, k_struct)
     params, info = fit_rules(z, y, u, w, vw, centres0, k_fit, config)
     info = info._replace(selection=selection)
@@ -286,5 +373,7 @@ def fit(z, y, u=None, *, config: FitConfig | None = None, weights=None, val_weig
         warnings.warn(
             f"too few training samples for the consequents: {have:.1f} (firing-weighted) against "
             f"{need} coefficients per output; the ridge term (lstsq.ridge) decides the solution. "
-            "Use fewer rules, a lower degree or more data.", stacklevel=2)
+            "Use fewer rules, a lower degree or more data.",
+            stacklevel=2,
+        )
     return (params, info) if return_info else params

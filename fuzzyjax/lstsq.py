@@ -93,7 +93,8 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge, refine: int = 2
 
     ``X: (N, K)`` (standardised regressors), ``y: (N,)``, ``w: (N,)`` nonnegative, ``ridge``
     a scalar or one penalty per coefficient ``(K,)`` (the hierarchical penalty of
-    :func:`fuzzyjax.fit.coefficient_penalty`). Returns ``theta: (K,)``. The penalty is absolute, not relative to each column's norm: a regressor
+    :func:`fuzzyjax.fit.coefficient_penalty`). Returns ``theta: (K,)``. The penalty is absolute, not relative to
+    each column's norm: a regressor
     that barely varies in the training data (a cross term of two axes that moved together in a
     few trials) gets a small coefficient instead of a huge one that explodes off the training
     distribution.
@@ -167,7 +168,8 @@ def robust_lstsq(X, y, w, *, ridge=1e-6, huber_delta: float | None = 1.345, iter
     """Huber-robust ridge regression by IRLS, one output.
 
     ``X: (N, K)``, ``y: (N,)``, ``w: (N,)``, ``ridge`` scalar or ``(K,)``. ``huber_delta=None``
-    or ``iters=0`` gives plain weighted ridge least squares. ``delta`` is in units of the robust residual scale (1.345 gives
+    or ``iters=0`` gives plain weighted ridge least squares. ``delta`` is in units of the robust residual scale
+    (1.345 gives
     95 % efficiency under Gaussian noise). Returns ``theta: (K,)``.
     """
     theta = ridge_solve(X, y, w, ridge)
@@ -203,8 +205,9 @@ def fit_rule_coefficients(features, y, firing, weights, *, mode: str = "local", 
     if mode not in LS_MODES:
         raise ValueError(f"lstsq.mode: unknown {mode!r}; allowed: {LS_MODES}")
     if firing.ndim == 3:
-        per_output = lambda f, yo: fit_rule_coefficients(features, yo[:, None], f, weights, mode=mode,  # noqa: E731
-                                                         ridge=ridge, **kw)[:, 0]
+        per_output = lambda f, yo: fit_rule_coefficients(
+            features, yo[:, None], f, weights, mode=mode, ridge=ridge, **kw
+        )[:, 0]
         return jax.vmap(per_output, in_axes=(2, 1), out_axes=1)(firing, y)
     if mode == "local":
         return jax.vmap(lambda f: robust_lstsq_multi(features, y, weights * f, ridge=ridge, **kw), in_axes=1)(firing)

@@ -80,20 +80,26 @@ def it2_gaussian_mean(x, mean, half_width, sigma):
     return jnp.exp(lo), jnp.exp(hi)
 
 
-def log_interval(kind: str, x, mean, sigma, uncertainty):
-    """Dispatch by membership ``kind`` (see :data:`MEMBERSHIPS`) to ``(log_lower, log_upper)``.
+def _log_type1(x, mean, sigma, uncertainty):
+    lg = log_gaussian(x, mean, sigma)
+    return lg, lg
 
-    ``uncertainty`` is the std increment for ``"gauss_std"``, the mean half-width for
-    ``"gauss_mean"`` and ignored for the type-1 ``"gauss"`` (lower = upper).
-    """
-    if kind == "gauss_std":
-        return log_it2_gaussian_std(x, mean, sigma, uncertainty)
-    if kind == "gauss_mean":
-        return log_it2_gaussian_mean(x, mean, uncertainty, sigma)
-    if kind == "gauss":
-        lg = log_gaussian(x, mean, sigma)
-        return lg, lg
-    raise ValueError(f"membership: unknown kind {kind!r}; allowed: {MEMBERSHIPS}")
+
+# kind -> (x, mean, sigma, uncertainty) -> (log_lower, log_upper); ``uncertainty`` is the std
+# increment of "gauss_std", the mean half-width of "gauss_mean", unused by the type-1 "gauss"
+LOG_INTERVALS = {
+    "gauss_std": log_it2_gaussian_std,
+    "gauss_mean": lambda x, mean, sigma, uncertainty: log_it2_gaussian_mean(x, mean, uncertainty, sigma),
+    "gauss": _log_type1,
+}
+MEMBERSHIPS = tuple(LOG_INTERVALS)
+
+
+def log_interval(kind: str, x, mean, sigma, uncertainty):
+    """``(log_lower, log_upper)`` memberships of ``kind`` (see :data:`LOG_INTERVALS`)."""
+    if kind not in LOG_INTERVALS:
+        raise ValueError(f"membership: unknown kind {kind!r}; allowed: {MEMBERSHIPS}")
+    return LOG_INTERVALS[kind](x, mean, sigma, uncertainty)
 
 
 def interval_precisions(kind: str, sigma, uncertainty):
@@ -113,6 +119,5 @@ def interval_precisions(kind: str, sigma, uncertainty):
     raise ValueError(f"membership: {kind!r} is not quadratic in x; quadratic kinds: {QUADRATIC}")
 
 
-MEMBERSHIPS = ("gauss_std", "gauss_mean", "gauss")
 # kinds whose log membership is -0.5 (x - mean)^2 / s^2 with a fixed mean (gauss_mean has |.| and relu)
 QUADRATIC = ("gauss_std", "gauss")

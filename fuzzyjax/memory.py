@@ -45,8 +45,8 @@ import os
 
 import jax
 
-from .lstsq import GRAM_CHUNK
-from .polynomial import n_monomials
+from fuzzyjax.lstsq import GRAM_CHUNK
+from fuzzyjax.polynomial import n_monomials
 
 FIT_SYSTEM_SQUARES = 3  # (k, k) arrays per LS system (S, L, L^-1)
 FIT_REGRESSOR_COPIES = {"local": 1, "global": 2}  # extra (N, k) regressor matrices beside the systems
@@ -61,21 +61,38 @@ def regressors(n_premise: int, n_signal: int, degree: int) -> int:
     return n_monomials(n_premise, degree) * n_signal
 
 
-def fit_point_bytes(n_samples: int, n_rules: int, n_premise: int, n_signal: int, n_outputs: int,
-                    degree: int, itemsize: int = 4, ls_mode: str = "local", robust: bool = True) -> int:
+def fit_point_bytes(
+    n_samples: int,
+    n_rules: int,
+    n_premise: int,
+    n_signal: int,
+    n_outputs: int,
+    degree: int,
+    itemsize: int = 4,
+    ls_mode: str = "local",
+    robust: bool = True,
+) -> int:
     """Device bytes of one fit point (the formula in the module docstring)."""
     n, r, m = n_samples, n_rules, n_outputs
     k_rule = regressors(n_premise, n_signal, degree)
     systems, k = (r * m, k_rule) if ls_mode == "local" else (m, r * k_rule)
     weighted = systems if robust else systems // m  # IRLS weights differ per output
-    ls = (weighted * min(n, GRAM_CHUNK) * k + FIT_SYSTEM_SQUARES * systems * k * k
-          + FIT_REGRESSOR_COPIES[ls_mode] * n * k)
+    ls = (
+        weighted * min(n, GRAM_CHUNK) * k + FIT_SYSTEM_SQUARES * systems * k * k + FIT_REGRESSOR_COPIES[ls_mode] * n * k
+    )
     per_sample = FIT_SAMPLE_ARRAYS * n * (k_rule + r + 2 * r * n_premise)
     return itemsize * (ls + per_sample)
 
 
-def predict_sample_bytes(n_rules: int, n_premise: int, n_signal: int, n_outputs: int, degree: int,
-                         itemsize: int = 4, membership: str = "gauss_std") -> int:
+def predict_sample_bytes(
+    n_rules: int,
+    n_premise: int,
+    n_signal: int,
+    n_outputs: int,
+    degree: int,
+    itemsize: int = 4,
+    membership: str = "gauss_std",
+) -> int:
     """Device bytes of one predicted sample of one point (module docstring)."""
     p, rm = n_monomials(n_premise, degree), n_rules * n_outputs
     consequent = p * n_signal if p <= 2 * rm else p + rm * n_signal

@@ -24,7 +24,7 @@ def n_monomials(n_vars: int, degree: int) -> int:
     return math.comb(n_vars + degree, degree)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def monomial_indices(n_vars: int, degree: int) -> np.ndarray:
     """Monomials as index tuples, ``(P, degree)`` ints; index ``n_vars`` stands for the factor 1.
 

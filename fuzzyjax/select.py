@@ -31,10 +31,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .config import FitConfig, SelectConfig
-from .fit import Penalty, initial_centres, initial_model
-from .model import predict_batch
-from .train import init_state, run_epochs
+from fuzzyjax.config import FitConfig, SelectConfig
+from fuzzyjax.fit import Penalty, initial_centres, initial_model
+from fuzzyjax.model import predict_batch
+from fuzzyjax.train import init_state, run_epochs
 
 log = logging.getLogger("fuzzyjax")
 
@@ -92,8 +92,9 @@ def held_out_groups(codes: np.ndarray, weights: np.ndarray, fraction: float, see
     random groups of positive weight, the early-stopping hold-out of a grouped fit."""
     active = np.unique(codes[weights > 0])
     if active.size < 2:
-        raise ValueError(f"groups: a grouped validation split needs at least 2 groups with training weight, "
-                         f"got {active.size}")
+        raise ValueError(
+            f"groups: a grouped validation split needs at least 2 groups with training weight, got {active.size}"
+        )
     k = int(np.clip(round(fraction * active.size), 1, active.size - 1))
     held = np.random.default_rng(seed).choice(active, k, replace=False)
     return np.isin(codes, held) & (weights > 0)
@@ -102,16 +103,25 @@ def held_out_groups(codes: np.ndarray, weights: np.ndarray, fraction: float, see
 def _structures(config: FitConfig, sel: SelectConfig) -> list[dict]:
     memberships = sel.memberships or (config.model.membership,)
     counts = [("n_rules", n) for n in sel.n_rules] or [("radius", r) for r in sel.radii]
-    return [{"membership": m, "degree": d, k: v} for m, d, (k, v) in itertools.product(memberships, sel.degrees, counts)]
+    return [
+        {"membership": m, "degree": d, k: v} for m, d, (k, v) in itertools.product(memberships, sel.degrees, counts)
+    ]
 
 
 def _structure_config(config: FitConfig, s: dict, epochs: int) -> FitConfig:
     rep = dataclasses.replace
-    clustering = (rep(config.clustering, n_rules=s["n_rules"]) if "n_rules" in s
-                  else rep(config.clustering, n_rules=None, radius=s["radius"]))
-    return rep(config, select=None, clustering=clustering,
-               model=rep(config.model, membership=s["membership"], degree=s["degree"]),
-               finetune=rep(config.finetune, epochs=epochs, val_fraction=0.0))
+    clustering = (
+        rep(config.clustering, n_rules=s["n_rules"])
+        if "n_rules" in s
+        else rep(config.clustering, n_rules=None, radius=s["radius"])
+    )
+    return rep(
+        config,
+        select=None,
+        clustering=clustering,
+        model=rep(config.model, membership=s["membership"], degree=s["degree"]),
+        finetune=rep(config.finetune, epochs=epochs, val_fraction=0.0),
+    )
 
 
 def candidate_epochs(config: FitConfig) -> tuple[int, ...]:
@@ -124,9 +134,11 @@ def _fold_predictions(z, y, u, train_w, centres0, keys, ridge, degree_penalty, c
     """Predictions ``(E, F, S, N, m)`` of all samples by the fits of ``F`` folds x ``S``
     strengths after each of the ``E`` ``epochs`` (ascending; ``config.finetune.epochs`` is
     their maximum), one vmapped fit each."""
+
     def one(tw, key, r, dp):
-        params, batch, k_train, _ = initial_model(z, y, u, tw, jnp.zeros_like(tw), centres0, key, config,
-                                                  penalty=Penalty(r, dp))
+        params, batch, k_train, _ = initial_model(
+            z, y, u, tw, jnp.zeros_like(tw), centres0, key, config, penalty=Penalty(r, dp)
+        )
         if epochs[-1] == 0:
             return predict_batch(params, z, u)[None]
         fc, lc = config.finetune, config.lstsq
@@ -164,7 +176,9 @@ def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection
     for i, s in enumerate(structures):
         if time.perf_counter() - tic > sel.max_seconds:
             skipped = structures[i:]
-            log.info("select: %d structures left untried after %.0f s (select.max_seconds)", len(skipped), sel.max_seconds)
+            log.info(
+                "select: %d structures left untried after %.0f s (select.max_seconds)", len(skipped), sel.max_seconds
+            )
             break
         cfg = _structure_config(config, s, epochs[-1])
         centres0 = initial_centres(z, weights, cfg, k_struct)
@@ -176,10 +190,19 @@ def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection
             cv = float(np.sum(w * err * scored) / np.sum(w * scored))
             fold_mse = [float(np.sum((w * err)[fold == f]) / np.sum(w[fold == f])) for f in range(sel.folds)]
             oof.append(held)
-            candidates.append({**s, "n_rules_used": int(centres0.shape[0]), "ridge": r, "degree_penalty": dp,
-                               "epochs": e, "cv_mse": cv if np.isfinite(cv) else float("inf"), "fold_mse": fold_mse,
-                               "_config": _structure_config(config, s, e)})
-        best = min(c["cv_mse"] for c in candidates[-len(grid) * len(epochs):])
+            candidates.append(
+                {
+                    **s,
+                    "n_rules_used": int(centres0.shape[0]),
+                    "ridge": r,
+                    "degree_penalty": dp,
+                    "epochs": e,
+                    "cv_mse": cv if np.isfinite(cv) else float("inf"),
+                    "fold_mse": fold_mse,
+                    "_config": _structure_config(config, s, e),
+                }
+            )
+        best = min(c["cv_mse"] for c in candidates[-len(grid) * len(epochs) :])
         log.info("select: %s: best CV MSE %.4g (%.0f s)", s, best, time.perf_counter() - tic)
     win = min(candidates, key=lambda c: c["cv_mse"])
     if not np.isfinite(win["cv_mse"]):
@@ -187,7 +210,9 @@ def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection
     chosen_cfg = win["_config"]
     chosen = {k: v for k, v in win.items() if k not in ("_config", "fold_mse")}
     public = [{k: v for k, v in c.items() if k != "_config"} for c in candidates]
-    chosen_cfg = dataclasses.replace(chosen_cfg, lstsq=dataclasses.replace(
-        chosen_cfg.lstsq, ridge=win["ridge"], degree_penalty=win["degree_penalty"]))
+    chosen_cfg = dataclasses.replace(
+        chosen_cfg,
+        lstsq=dataclasses.replace(chosen_cfg.lstsq, ridge=win["ridge"], degree_penalty=win["degree_penalty"]),
+    )
     penalty = Penalty(jnp.asarray(win["ridge"], dtype), jnp.asarray(win["degree_penalty"], dtype))
     return Selection(chosen, public, skipped, time.perf_counter() - tic, fold, np.stack(oof), chosen_cfg, penalty)

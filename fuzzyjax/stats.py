@@ -66,6 +66,14 @@ def paired_difference(a, b, confidence: float = 0.95) -> dict:
             ties = np.unique(np.abs(nonzero)).size < nonzero.size
             method = "exact" if nonzero.size <= EXACT_MAX_N and not ties else "auto"
             p = float(stats.wilcoxon(nonzero, alternative="two-sided", method=method).pvalue)
-    return {"n": int(n), "mean_a": float(a.mean()), "mean_b": float(b.mean()), "mean_diff": mean,
-            "ci_low": ci_low, "ci_high": ci_high, "p": p, "wins": float(np.mean(a < b)),
-            "confidence": confidence}
+    return {
+        "n": int(n),
+        "mean_a": float(a.mean()),
+        "mean_b": float(b.mean()),
+        "mean_diff": mean,
+        "ci_low": ci_low,
+        "ci_high": ci_high,
+        "p": p,
+        "wins": float(np.mean(a < b)),
+        "confidence": confidence,
+    }

@@ -18,19 +18,20 @@ count with copies of the last point and the padding is dropped from the results.
 from __future__ import annotations
 
 import functools
-import sys
+import logging
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import memory, metrics
-from .baselines import ModelSpec
-from .config import check_size
-from .fit import fit_rules, fit_weights, sample_centres
-from .model import Params, predict_batch
-from .train import stopping_weights
+from fuzzyjax import memory, metrics
+from fuzzyjax.config import FitConfig, check_size
+from fuzzyjax.fit import fit_point, fit_weights, stage_keys
+from fuzzyjax.model import Params, predict_batch
+from fuzzyjax.train import stopping_weights
+
+logger = logging.getLogger(__name__)
 
 POINTS = "points"  # the mesh axis the sweep points are split over
 
@@ -43,12 +44,16 @@ def point_mesh(devices: int | None = None) -> Mesh | None:
     available = jax.devices()
     n = len(available) if devices is None else devices
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= len(available):
-        raise ValueError(f"sweep.devices: must be null or in 1..{len(available)} "
-                         f"(the visible {available[0].platform} devices), got {devices!r}")
+        raise ValueError(
+            f"sweep.devices: must be null or in 1..{len(available)} "
+            f"(the visible {available[0].platform} devices), got {devices!r}"
+        )
     if jax.process_count() > 1 and n != len(available):
         # every process must own a part of the mesh, or it has nothing to run
-        raise ValueError(f"sweep.devices: with {jax.process_count()} processes use all "
-                         f"{len(available)} devices (null), got {devices!r}")
+        raise ValueError(
+            f"sweep.devices: with {jax.process_count()} processes use all "
+            f"{len(available)} devices (null), got {devices!r}"
+        )
     return None if n == 1 else Mesh(np.asarray(available[:n]), (POINTS,))
 
 
@@ -99,8 +104,7 @@ def _over_points(body, mesh: Mesh | None, n_sharded: int):
 
     def wrapped(*args):
         specs = tuple(PartitionSpec(POINTS) if i < n_sharded else PartitionSpec() for i in range(len(args)))
-        return jax.shard_map(body, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(POINTS),
-                             check_vma=False)(*args)
+        return jax.shard_map(body, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(POINTS), check_vma=False)(*args)
 
     return wrapped
 
@@ -108,20 +112,15 @@ def _over_points(body, mesh: Mesh | None, n_sharded: int):
 _STOP_ROWS_STEP = 256  # the gathered validation rows are rounded up to this: fewer distinct programs
 
 
-def _point_keys(key):
-    """A sweep point's ``(k_init, k_fit)``: the initial centres' key and ``fit_rules``' key."""
-    return jax.random.split(key)
-
-
 @functools.partial(jax.jit, static_argnames=("config",))
 def _stop_counts(weights, val_weights, keys, config):
     def count(w, vw, key):
-        return jnp.sum(stopping_weights(*fit_weights(w, vw, _point_keys(key)[1], config)) > 0)
+        return jnp.sum(stopping_weights(*fit_weights(w, vw, stage_keys(key)[1], config)) > 0)
 
     return jax.vmap(count)(weights, val_weights, keys)
 
 
-def _stop_rows(spec: ModelSpec, weights, val_weights, keys) -> int | None:
+def _stop_rows(config: FitConfig, weights, val_weights, keys) -> int | None:
     """``fit_rules``' static ``stop_rows`` for these points (``(P, N)`` weights, ``(P,)`` keys,
     as ``_fit_points`` derives each fit's key): the most early-stopping rows of any point,
     rounded up; ``None`` (all rows) without fine-tuning or when that is all rows anyway.
@@ -129,24 +128,19 @@ def _stop_rows(spec: ModelSpec, weights, val_weights, keys) -> int | None:
     Early stopping's loss is the sweep's hot spot on CPU (docs/performance.md): each epoch it
     predicted all ``N`` rows of every point though a point's validation rows are 0.2–18 % of
     them."""
-    if spec.config.finetune.epochs == 0:
+    if config.finetune.epochs == 0:
         return None
-    most = int(np.max(_stop_counts(weights, val_weights, keys, spec.config)))
+    most = int(np.max(_stop_counts(weights, val_weights, keys, config)))
     rows = -(-max(most, 1) // _STOP_ROWS_STEP) * _STOP_ROWS_STEP
     return None if rows >= weights.shape[1] else rows
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "mesh", "stop_rows"))
-def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size, mesh, stop_rows=None) -> Params:
-    n_rules = spec.config.clustering.n_rules
-    u = u[:, spec.columns((u.shape[1] - 1) // 3)]
-
+@functools.partial(jax.jit, static_argnames=("config", "batch_size", "mesh", "stop_rows"))
+def _fit_points(config: FitConfig, z, y, u, weights, val_weights, keys, batch_size, mesh, stop_rows=None) -> Params:
     def block(weights, val_weights, keys, z, y, u):
         def one(args):
             w, vw, key = args
-            k_init, k_fit = _point_keys(key)
-            centres0 = sample_centres(z, w, n_rules, k_init)
-            params, _ = fit_rules(z, y, u, w, vw, centres0, k_fit, spec.config, stop_rows)
+            params, _ = fit_point(z, y, u, w, vw, key, config, stop_rows)
             return params
 
         return jax.lax.map(one, (weights, val_weights, keys), batch_size=batch_size)
@@ -154,9 +148,8 @@ def _fit_points(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size
     return _over_points(block, mesh, 3)(weights, val_weights, keys, z, y, u)
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "batch_size", "chunk_size", "mesh"))
-def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, chunk_size, mesh) -> jax.Array:
-    u = u[:, spec.columns((u.shape[1] - 1) // 3)]
+@functools.partial(jax.jit, static_argnames=("config", "batch_size", "chunk_size", "mesh"))
+def _predict_points(config: FitConfig, params: Params, z, u, batch_size, chunk_size, mesh) -> jax.Array:
 
     def samples(p, z, u):
         if chunk_size is None or chunk_size >= z.shape[0]:  # all samples at once
@@ -166,8 +159,9 @@ def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, chunk_siz
         # its own, twice the memory); each step sees its chunk as a batch, as KM needs
         n = z.shape[0]
         n_chunks = -(-n // chunk_size)
-        chunks = tuple(jnp.pad(a, ((0, n_chunks * chunk_size - n), (0, 0))).reshape(n_chunks, chunk_size, -1)
-                       for a in (z, u))
+        chunks = tuple(
+            jnp.pad(a, ((0, n_chunks * chunk_size - n), (0, 0))).reshape(n_chunks, chunk_size, -1) for a in (z, u)
+        )
         return jax.lax.map(lambda zu: predict_batch(p, *zu), chunks).reshape(n_chunks * chunk_size, -1)[:n]
 
     def block(params, z, u):
@@ -176,95 +170,110 @@ def _predict_points(spec: ModelSpec, params: Params, z, u, batch_size, chunk_siz
     return _over_points(block, mesh, 1)(params, z, u)
 
 
-def _check_rules(spec: ModelSpec) -> None:
-    if spec.config.clustering.n_rules is None:
+def _check_rules(config: FitConfig) -> None:
+    if config.clustering.n_rules is None:
         raise ValueError("clustering.n_rules: a sweep needs a fixed rule count (set it in the config)")
 
 
-def _plan(spec: ModelSpec, mesh: Mesh | None, n_points: int, z, u, n_outputs: int, batch_size, chunk_size,
-          fit: bool) -> tuple[int | None, int | None]:
+def _plan(
+    config: FitConfig, mesh: Mesh | None, n_points: int, z, u, n_outputs: int, batch_size, chunk_size, fit: bool
+) -> tuple[int | None, int | None]:
     """The per-device ``lax.map`` batch over points and the sample chunk of the predictions.
 
     ``"auto"`` sizes come from :mod:`fuzzyjax.memory`: the batch from the bytes of one fit point
     (``fit``) or of one point's predictions, the chunk so that ``batch`` points' predictions fit
     the same free memory (fit and prediction are separate programs). An explicit integer is
     used as it is (``batch_size=None``: ``lax.map``'s one point at a time). A chunk that holds
-    all samples is returned as ``None``: one vmap, no streaming. The chosen sizes are reported
-    on stderr. ``z: (N, d)``, ``u: (N, 3n + 1)`` (only their shapes are read)."""
+    all samples is returned as ``None``: one vmap, no streaming. The chosen sizes are logged
+    (INFO). ``z: (N, d)``, ``u: (N, q)`` (only their shapes are read)."""
     check_size(batch_size, "sweep.batch_size", allow_none=True)
     check_size(chunk_size, "chunk_size", allow_none=True)
     n_samples = z.shape[0]
     if "auto" not in (batch_size, chunk_size):
         return batch_size, None if chunk_size is None or chunk_size >= n_samples else chunk_size
-    cfg = spec.config
-    dims = {"n_rules": cfg.clustering.n_rules, "n_premise": z.shape[1], "n_signal": len(spec.columns((u.shape[1] - 1) // 3)),
-            "n_outputs": n_outputs, "degree": cfg.model.degree, "itemsize": jnp.dtype(z.dtype).itemsize}
+    cfg = config
+    dims = {
+        "n_rules": cfg.clustering.n_rules,
+        "n_premise": z.shape[1],
+        "n_signal": u.shape[1],
+        "n_outputs": n_outputs,
+        "degree": cfg.model.degree,
+        "itemsize": jnp.dtype(z.dtype).itemsize,
+    }
     robust = cfg.lstsq.huber_delta is not None and cfg.lstsq.irls_iters > 0
-    device = jax.local_devices()[0] if mesh is None else next(
-        d for d in mesh.devices.flat if d.process_index == jax.process_index())
+    device = (
+        jax.local_devices()[0]
+        if mesh is None
+        else next(d for d in mesh.devices.flat if d.process_index == jax.process_index())
+    )
     local = 1 if mesh is None else sum(d.process_index == jax.process_index() for d in mesh.devices.flat)
     free = memory.free_bytes(device, sharing=local)
     per_device = -(-n_points // (1 if mesh is None else mesh.size))
     sample = memory.predict_sample_bytes(**dims, membership=cfg.model.membership)
-    point = (memory.fit_point_bytes(n_samples, **dims, ls_mode=cfg.lstsq.mode, robust=robust) if fit
-             else n_samples * sample)
+    point = (
+        memory.fit_point_bytes(n_samples, **dims, ls_mode=cfg.lstsq.mode, robust=robust) if fit else n_samples * sample
+    )
     note = []
     if batch_size == "auto":
         batch_size = memory.batch_size(point, per_device, free)
-        note.append(f"batch_size auto = {batch_size} of {per_device} points per device "
-                    f"({point / 2**20:.1f} MiB a point)")
+        note.append(
+            f"batch_size auto = {batch_size} of {per_device} points per device ({point / 2**20:.1f} MiB a point)"
+        )
     if chunk_size == "auto":
         chunk_size = memory.chunk_size(sample, n_samples, batch_size or 1, free)
         if chunk_size < n_samples:
             note.append(f"predictions in chunks of {chunk_size} of {n_samples} samples")
     if note:
-        print(f"sweep: {spec.name}: {'; '.join(note)} ({free / 2**30:.1f} GiB to plan with on "
-              f"{device.platform}, fuzzyjax.memory)", file=sys.stderr, flush=True)
+        logger.info(
+            "sweep: %s (%.1f GiB to plan with on %s, fuzzyjax.memory)", "; ".join(note), free / 2**30, device.platform
+        )
     return batch_size, None if chunk_size is None or chunk_size >= n_samples else chunk_size
 
 
-def fit_many(spec: ModelSpec, z, y, u, weights, val_weights, keys, batch_size="auto",
-             devices: int | None = None) -> Params:
-    """Fit ``spec`` once per row of ``weights, val_weights: (P, N)`` (training and early-stopping
+def fit_many(
+    config: FitConfig, z, y, u, weights, val_weights, keys, batch_size="auto", devices: int | None = None
+) -> Params:
+    """Fit ``config`` once per row of ``weights, val_weights: (P, N)`` (training and early-stopping
     samples; an all-zero validation row falls back to a random sample split) with ``keys: (P,)``;
-    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, 3n + 1)`` the full dynamics signal (the spec selects
-    its columns). Returns stacked :class:`Params` (leading axis ``P``).
-    ``spec.config.clustering.n_rules`` must be set (the rule count is static).
+    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)`` the signal vector. Returns stacked
+    :class:`Params` (leading axis ``P``). ``config.clustering.n_rules`` must be set (the rule
+    count is static).
 
     ``devices`` (``None``: all visible, 1: no sharding; see :func:`point_mesh`) split the points
     over a mesh; ``batch_size`` points are vmapped at a time on each device (``"auto"``: as many
     as the memory model of :mod:`fuzzyjax.memory` fits in the device's free memory). The result
     is sharded along ``P`` when ``P`` divides evenly (else the padding is cut off and the layout
     is left to JAX)."""
-    _check_rules(spec)
+    _check_rules(config)
     mesh = point_mesh(devices)
     n = weights.shape[0]
-    batch_size, _ = _plan(spec, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
+    batch_size, _ = _plan(config, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
     idx = _pad_index(n, mesh)
     points = [a[idx] for a in (weights, val_weights, keys)]
-    stop_rows = _stop_rows(spec, *points)
+    stop_rows = _stop_rows(config, *points)
     sharded = [_place(a, mesh, PartitionSpec(POINTS)) for a in points]
     data = [_place(a, mesh, PartitionSpec()) for a in (z, y, u)]
-    params = _fit_points(spec, *data, *sharded, batch_size=batch_size, mesh=mesh, stop_rows=stop_rows)
+    params = _fit_points(config, *data, *sharded, batch_size=batch_size, mesh=mesh, stop_rows=stop_rows)
     return params if len(idx) == n else jax.tree.map(lambda a: a[:n], params)
 
 
-def predict_many(spec: ModelSpec, params: Params, z, u, batch_size="auto", devices: int | None = None,
-                 chunk_size="auto") -> jax.Array:
+def predict_many(
+    config: FitConfig, params: Params, z, u, batch_size="auto", devices: int | None = None, chunk_size="auto"
+) -> jax.Array:
     """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z: (N, d)``,
-    ``u: (N, 3n + 1)``, split over ``devices`` as :func:`fit_many`. Each point's samples are
+    ``u: (N, q)``, split over ``devices`` as :func:`fit_many`. Each point's samples are
     predicted ``chunk_size`` at a time (``"auto"``: from the memory model; ``None``: all at
     once), which bounds the memory of many samples; the numbers depend on it only through
     float32 rounding (another vmap width)."""
     mesh = point_mesh(devices)
     n = jax.tree.leaves(params)[0].shape[0]
-    batch_size, chunk_size = _plan(spec, mesh, n, z, u, params.n_outputs, batch_size, chunk_size, fit=False)
+    batch_size, chunk_size = _plan(config, mesh, n, z, u, params.n_outputs, batch_size, chunk_size, fit=False)
     idx = _pad_index(n, mesh)
     if len(idx) != n:
         params = jax.tree.map(lambda a: a[idx], params)
     params = jax.tree.map(lambda a: _place(a, mesh, PartitionSpec(POINTS)), params)
     z, u = (_place(a, mesh, PartitionSpec()) for a in (z, u))
-    pred = _predict_points(spec, params, z, u, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
+    pred = _predict_points(config, params, z, u, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
     return pred if len(idx) == n else pred[:n]
 
 
@@ -286,14 +295,27 @@ def _to_host(a) -> np.ndarray:
     return np.asarray(multihost_utils.process_allgather(a, tiled=True))
 
 
-def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, val_masks=None,
-             batch_size="auto", devices: int | None = None, chunk_size="auto") -> dict:
-    """Fit and score ``spec`` at every sweep point.
+def evaluate(
+    config: FitConfig,
+    z,
+    u,
+    y_train,
+    y_test,
+    train_masks,
+    keys,
+    levels,
+    val_masks=None,
+    batch_size="auto",
+    devices: int | None = None,
+    chunk_size="auto",
+) -> dict:
+    """Fit and score ``config`` at every sweep point.
 
     ``z, u: (trials, T, .)``, ``y_train, y_test: (trials, T, m)`` (the training targets may be
     corrupted copies of the test ones); ``train_masks: (P, trials)`` bool, the rest of the trials
     is each point's test set; ``val_masks: (P, trials)`` the training trials held out for early
-    stopping (``None``: a random sample split inside each fit); ``keys: (P,)``; ``levels: (trials,)`` depth levels. Returns a dict
+    stopping (``None``: a random sample split inside each fit); ``keys: (P,)``; ``levels: (trials,)`` depth
+    levels. Returns a dict
     of NumPy arrays with leading axis ``P``: the :func:`fuzzyjax.metrics.summary` entries over
     all test trials, and the same per level under ``"level<k>/<name>"``.
 
@@ -302,12 +324,13 @@ def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, 
     and their test predictions made ``chunk_size`` samples at a time (``"auto"``: both from the
     memory model, :mod:`fuzzyjax.memory`; see :func:`predict_many`).
     """
-    _check_rules(spec)
+    _check_rules(config)
     mesh = point_mesh(devices)
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)
-    batch_size, chunk_size = _plan(spec, mesh, len(keys), flat(z), flat(u), np.shape(y_train)[-1], batch_size,
-                                   chunk_size, fit=True)
+    batch_size, chunk_size = _plan(
+        config, mesh, len(keys), flat(z), flat(u), np.shape(y_train)[-1], batch_size, chunk_size, fit=True
+    )
     masks = np.asarray(train_masks, np.float32)
     n = masks.shape[0]
     val = np.zeros_like(masks) if val_masks is None else np.asarray(val_masks, np.float32) * masks
@@ -316,14 +339,16 @@ def evaluate(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, 
     masks, val, keys = masks[idx], val[idx], keys[idx]
     # (P, trials * T): a sample counts if its trial does
     weights, val_weights = np.repeat(masks - val, t, axis=1), np.repeat(val, t, axis=1)
-    stop_rows = _stop_rows(spec, weights, val_weights, keys)
+    stop_rows = _stop_rows(config, weights, val_weights, keys)
     rows = PartitionSpec(POINTS)
     weights, val_weights, keys, test = (_place(a, mesh, rows) for a in (weights, val_weights, keys, 1.0 - masks))
-    zf, uf, yf, y_test = (_place(a, mesh, PartitionSpec())
-                          for a in (flat(z), flat(u), flat(y_train), np.asarray(y_test)))
-    params = _fit_points(spec, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh,
-                         stop_rows=stop_rows)
-    pred = _predict_points(spec, params, zf, uf, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
+    zf, uf, yf, y_test = (
+        _place(a, mesh, PartitionSpec()) for a in (flat(z), flat(u), flat(y_train), np.asarray(y_test))
+    )
+    params = _fit_points(
+        config, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh, stop_rows=stop_rows
+    )
+    pred = _predict_points(config, params, zf, uf, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
     level_values = np.unique(levels)
     level_masks = _place(np.stack([np.asarray(levels == k, np.float32) for k in level_values]), mesh, PartitionSpec())
     overall, per_level = _scores(pred, y_test, test, level_masks)

@@ -5,7 +5,8 @@ Three methods (``FinetuneConfig.method``). ``"gradient"``: the optimiser moves e
 the consequents ``theta`` always sit at the penalised LS optimum ``theta*(p)`` of the premise
 parameters ``p`` (:func:`solve_consequents`), and ``p`` moves along the gradient of
 ``L(p, theta*(p))``. ``"lm"`` keeps that projection and moves ``p`` by Levenberg–Marquardt
-steps of optimistix on the residuals of the same objective (:func:`lm_residuals`). Where the LS minimises exactly the training objective (``lstsq.mode:
+steps of optimistix on the residuals of the same objective (:func:`lm_residuals`). Where the LS minimises exactly
+the training objective (``lstsq.mode:
 global``, no Huber, MSE loss) that gradient is ``dL/dp`` at fixed ``theta*`` (the envelope
 theorem), so ``theta*`` enters as a constant; otherwise the gradient runs through the solve.
 The consequent penalty (``Batch.penalty``, the LS's ridge and degree penalty) is part of the
@@ -29,10 +30,11 @@ import jax.numpy as jnp
 import optax
 import optimistix as optx
 
-from . import lstsq
-from .config import FinetuneConfig, LstsqConfig
-from .model import Params, Scaler, predict_batch, rule_weights_one, standardise
-from .polynomial import consequent_features
+from fuzzyjax import lstsq
+from fuzzyjax.config import FinetuneConfig, LstsqConfig
+from fuzzyjax.model import Params, Scaler, predict_batch, rule_weights_one, standardise
+from fuzzyjax.optimizers import OPTIMIZERS
+from fuzzyjax.polynomial import consequent_features
 
 
 class Batch(NamedTuple):
@@ -72,26 +74,30 @@ class TrainState(NamedTuple):
 
 
 # the parameter group (FinetuneConfig.freeze) of every trainable field of Params
-_GROUPS = {"centres": "centres", "raw_sigma": "spreads", "raw_uncertainty": "spreads", "theta": "consequents",
-           "raw_b": "type_reduction"}
+_GROUPS = {
+    "centres": "centres",
+    "raw_sigma": "spreads",
+    "raw_uncertainty": "spreads",
+    "theta": "consequents",
+    "raw_b": "type_reduction",
+}
 
 
 def _group_labels(params: Params, cfg: FinetuneConfig) -> Params:
     # the hybrid method sets the consequents by LS: the optimiser never moves them
     frozen = cfg.freeze + (("consequents",) if cfg.method == "hybrid" else ())
-    return dataclasses.replace(params, **{f: "frozen" if g in frozen else "train" for f, g in _GROUPS.items()},
-                               scaler=Scaler(*(["frozen"] * 4)))
+    return dataclasses.replace(
+        params,
+        **{f: "frozen" if g in frozen else "train" for f, g in _GROUPS.items()},
+        scaler=Scaler(*(["frozen"] * 4)),
+    )
 
 
 def make_optimizer(cfg: FinetuneConfig, params: Params) -> optax.GradientTransformation:
     """The configured optimiser; frozen groups (and the scaler, always) get zero updates.
-    ``adamw`` decays the consequents only (a decayed centre would drift to the data mean)."""
+    ``adamw`` decays the consequents only (:mod:`fuzzyjax.optimizers`)."""
     decay_mask = dataclasses.replace(jax.tree.map(lambda _: False, params), theta=True)
-    base = {
-        "adam": lambda: optax.adam(cfg.learning_rate),
-        "adamw": lambda: optax.adamw(cfg.learning_rate, weight_decay=cfg.weight_decay, mask=decay_mask),
-        "sgd": lambda: optax.sgd(cfg.learning_rate, momentum=0.9),
-    }[cfg.optimizer]()
+    base = OPTIMIZERS[cfg.optimizer](cfg.learning_rate, cfg.weight_decay, decay_mask)
     return optax.multi_transform({"train": base, "frozen": optax.set_to_zero()}, _group_labels(params, cfg))
 
 
@@ -118,13 +124,23 @@ def solve_consequents(params: Params, batch: Batch, ls: LstsqConfig) -> jax.Arra
     weights for the premise parameters of ``params``, with the weights the type reduction
     actually mixes the rules with (:func:`fuzzyjax.model.rule_weights_one`)."""
     if batch.penalty is None:
-        raise ValueError("Batch.penalty: the hybrid method needs the consequent penalty (fuzzyjax.fit.coefficient_penalty)")
+        raise ValueError(
+            "Batch.penalty: the hybrid method needs the consequent penalty (fuzzyjax.fit.coefficient_penalty)"
+        )
     z_std, u_std = standardise(params, batch.z, batch.u)
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, params.degree)
     firing = jax.vmap(rule_weights_one, in_axes=(None, 0, 0))(params, z_std, u_std)
     firing = firing[..., 0] if firing.shape[-1] == 1 else firing
-    return lstsq.fit_rule_coefficients(feats, batch.y / params.scaler.y_scale, firing, batch.train_w, mode=ls.mode,
-                                       ridge=batch.penalty, huber_delta=ls.huber_delta, iters=ls.irls_iters)
+    return lstsq.fit_rule_coefficients(
+        feats,
+        batch.y / params.scaler.y_scale,
+        firing,
+        batch.train_w,
+        mode=ls.mode,
+        ridge=batch.penalty,
+        huber_delta=ls.huber_delta,
+        iters=ls.irls_iters,
+    )
 
 
 def envelope_exact(cfg: FinetuneConfig, ls: LstsqConfig) -> bool:
@@ -157,7 +173,7 @@ def lm_residuals(premise: dict, args, ls: LstsqConfig):
 
 
 def _lm_problem(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
-    fn = lambda premise, args: lm_residuals(premise, args, ls)  # noqa: E731
+    fn = lambda premise, args: lm_residuals(premise, args, ls)
     return fn, _premise(params, cfg), (params, batch)
 
 
@@ -169,23 +185,31 @@ def _lm_step(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConf
     fn, premise, args = _lm_problem(state.params, batch, cfg, ls)
     # only the solver state's arrays travel through the training loop's carry: its non-array
     # part (jaxprs) is rebuilt here from shapes alone
-    static = eqx.filter(eqx.filter_eval_shape(_lm_init, fn, premise, args),
-                        lambda x: isinstance(x, jax.ShapeDtypeStruct), inverse=True)
+    static = eqx.filter(
+        eqx.filter_eval_shape(_lm_init, fn, premise, args), lambda x: isinstance(x, jax.ShapeDtypeStruct), inverse=True
+    )
     premise, lm_state, _ = _LM.step(fn, premise, args, {}, eqx.combine(state.opt_state, static), frozenset())
     params = dataclasses.replace(state.params, **premise)
     value = 0.5 * sum(jnp.sum(jnp.square(r)) for r in jax.tree.leaves(lm_state.f_info.residual))
-    return (dataclasses.replace(params, theta=solve_consequents(params, batch, ls)),
-            eqx.filter(lm_state, eqx.is_array), value)
+    return (
+        dataclasses.replace(params, theta=solve_consequents(params, batch, ls)),
+        eqx.filter(lm_state, eqx.is_array),
+        value,
+    )
 
 
-def init_state(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig,
-               ls: LstsqConfig = LstsqConfig()) -> TrainState:
+def init_state(
+    params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig, ls: LstsqConfig = LstsqConfig()
+) -> TrainState:
     """Fresh state at the start parameters; ``best_val`` is their validation loss. For the
     hybrid method the start's consequents are first set to :func:`solve_consequents`."""
     if cfg.method != "gradient":
         params = dataclasses.replace(params, theta=solve_consequents(params, batch, ls))
-    opt_state = (eqx.filter(_lm_init(*_lm_problem(params, batch, cfg, ls)), eqx.is_array) if cfg.method == "lm"
-                 else make_optimizer(cfg, params).init(params))
+    opt_state = (
+        eqx.filter(_lm_init(*_lm_problem(params, batch, cfg, ls)), eqx.is_array)
+        if cfg.method == "lm"
+        else make_optimizer(cfg, params).init(params)
+    )
     start_val = _val_loss(params, batch, cfg)
     return TrainState(
         params=params,
@@ -211,9 +235,15 @@ def _val_loss(params, batch, cfg):
         return loss(params, batch.z, batch.u, batch.y, w, cfg)
     # a sweep point's validation rows are a few % of the data set's: gather them (the padding
     # index N clips to a real row and gets weight 0)
-    rows = lambda a: jnp.take(a, batch.stop_rows, axis=0, mode="clip")  # noqa: E731
-    return loss(params, rows(batch.z), rows(batch.u), rows(batch.y),
-                jnp.take(w, batch.stop_rows, mode="fill", fill_value=0), cfg)
+    rows = lambda a: jnp.take(a, batch.stop_rows, axis=0, mode="clip")
+    return loss(
+        params,
+        rows(batch.z),
+        rows(batch.u),
+        rows(batch.y),
+        jnp.take(w, batch.stop_rows, mode="fill", fill_value=0),
+        cfg,
+    )
 
 
 def projected_objective(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig) -> jax.Array:
@@ -249,8 +279,9 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig
         if idx is None:
             value, g = grad_fn(params, batch.z, batch.u, batch.y, batch.train_w, batch.penalty, cfg)
         else:
-            value, g = grad_fn(params, batch.z[idx], batch.u[idx], batch.y[idx], jnp.ones(idx.shape, batch.y.dtype),
-                               batch.penalty, cfg)
+            value, g = grad_fn(
+                params, batch.z[idx], batch.u[idx], batch.y[idx], jnp.ones(idx.shape, batch.y.dtype), batch.penalty, cfg
+            )
         updates, opt_state = opt.update(g, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), value
 
@@ -272,7 +303,7 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig
 
     val = _val_loss(params, batch, cfg)
     improved = val < state.best_val
-    pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(improved, a, b), new, old)  # noqa: E731
+    pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(improved, a, b), new, old)
     return TrainState(
         params=params,
         opt_state=opt_state,
@@ -290,8 +321,9 @@ def is_done(state: TrainState, cfg: FinetuneConfig) -> jax.Array:
     return (state.step >= cfg.epochs) | (state.since_best >= cfg.patience)
 
 
-def run_epochs(state: TrainState, batch: Batch, n_epochs, cfg: FinetuneConfig,
-               ls: LstsqConfig = LstsqConfig()) -> TrainState:
+def run_epochs(
+    state: TrainState, batch: Batch, n_epochs, cfg: FinetuneConfig, ls: LstsqConfig = LstsqConfig()
+) -> TrainState:
     """Run up to ``n_epochs`` more epochs (fewer if training ends); ``ls``: the hybrid method's
     LS settings. Pure; jit- and vmap-able."""
     stop_at = jnp.minimum(state.step + n_epochs, cfg.epochs)
@@ -302,8 +334,9 @@ def run_epochs(state: TrainState, batch: Batch, n_epochs, cfg: FinetuneConfig,
     )
 
 
-def finetune(params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig,
-             ls: LstsqConfig = LstsqConfig()) -> TrainState:
+def finetune(
+    params: Params, batch: Batch, key: jax.Array, cfg: FinetuneConfig, ls: LstsqConfig = LstsqConfig()
+) -> TrainState:
     """Train from ``params`` to the end; the result's ``best_params`` is the model to keep."""
     state = init_state(params, batch, key, cfg, ls)
     return run_epochs(state, batch, cfg.epochs, cfg, ls)

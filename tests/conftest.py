@@ -3,10 +3,10 @@ import os
 # two host devices so that sharding/vmap paths can be exercised on a CPU-only machine
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
-import jax  # noqa: E402
-import pytest  # noqa: E402
+import jax
+import pytest
 
-from fuzzyjax.config import LstsqConfig  # noqa: E402
+from fuzzyjax.config import LstsqConfig
 
 # the LS of the experiment configs (configs/*.yaml): the paper's per-rule robust fit
 EXPERIMENT_LSTSQ = LstsqConfig(mode="local", ridge=1e-3, huber_delta=1.345)

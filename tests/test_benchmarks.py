@@ -19,9 +19,15 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_entry_point_tiny_writes_every_workload(tmp_path):
     out = tmp_path / "bench.csv"
     # a subprocess: the benchmark must work as users start it (own JAX runtime, one CPU device)
-    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--size", "tiny", "--out", str(out)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300, check=False,
-                          env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT)})
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "--size", "tiny", "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT)},
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "load average" in proc.stdout and "wall_s" in proc.stdout
     with open(out) as f:
@@ -29,9 +35,19 @@ def test_entry_point_tiny_writes_every_workload(tmp_path):
         rows = list(reader)
     assert tuple(reader.fieldnames) == COLUMNS
     kinds = {(r["workload"], r["variant"]) for r in rows}
-    assert {("inference", "b_weighted"), ("km", "type_reduction"), ("km", "model"), ("lstsq", "local"),
-            ("lstsq", "global"), ("sweep", "lkv"), ("sweep", "it2pfmbl"), ("sweep", "all models"),
-            ("fit", "default"), ("fit", "gradient"), ("fit", "select K=5")} <= kinds
+    assert {
+        ("inference", "b_weighted"),
+        ("km", "type_reduction"),
+        ("km", "model"),
+        ("lstsq", "local"),
+        ("lstsq", "global"),
+        ("sweep", "lkv"),
+        ("sweep", "it2pfmbl"),
+        ("sweep", "all models"),
+        ("fit", "default"),
+        ("fit", "gradient"),
+        ("fit", "select K=5"),
+    } <= kinds
     assert {r["workload"] for r in rows} == {"inference", "km", "lstsq", "epoch", "sweep", "sim", "fit"}
     for r in rows:
         assert r["backend"] == "cpu" and not r["note"].startswith("skipped")
@@ -46,8 +62,14 @@ def test_entry_point_tiny_writes_every_workload(tmp_path):
 
 
 def test_only_rejects_unknown_workload():
-    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "inference,nope"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=60, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "--only", "inference,nope"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert proc.returncode == 2 and "nope" in proc.stderr
 
 
@@ -80,7 +102,7 @@ def test_pyit2fls_tsk_agrees_with_fuzzyjax_km(x64):
 
     import fuzzyjax
     from benchmarks import pyit2fls_reference as pyref
-    from fuzzyjax.model import karnik_mendel
+    from fuzzyjax.type_reduction import karnik_mendel
 
     z, u, _ = problems.spring_damper(300)
     z, u = np.asarray(z, np.float64), np.asarray(u, np.float64)

@@ -10,8 +10,14 @@ import pytest
 
 import fuzzyjax
 from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig
-from fuzzyjax.checkpoint import (CheckpointError, latest_step, load_model, restore_train_state, save_model,
-                                 save_train_state)
+from fuzzyjax.checkpoint import (
+    CheckpointError,
+    latest_step,
+    load_model,
+    restore_train_state,
+    save_model,
+    save_train_state,
+)
 from fuzzyjax.train import Batch, init_state, run_epochs
 
 # after a failed read of damaged files, orbax closes its event loop while tensorstore threads
@@ -24,6 +30,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptio
 def settle_tensorstore_callbacks():
     yield
     time.sleep(0.05)
+
 
 CFG = FinetuneConfig(method="gradient", epochs=20, batch_size=32, patience=1000)  # minibatches: the PRNG key matters
 RUN_CONFIG = {"finetune": {"method": "gradient", "epochs": 20, "batch_size": 32}, "freeze": ("centres",), "seed": 3}
@@ -156,8 +163,11 @@ def test_mismatches_are_reported(problem, tmp_path):
     with pytest.raises(CheckpointError, match="params.type_reduction is 'b_weighted'"):
         restore_train_state(tmp_path, like=other)
     with pytest.raises(CheckpointError, match="differs from the given one at finetune.epochs, seed"):
-        restore_train_state(tmp_path, like=start, config={**RUN_CONFIG, "finetune": {"method": "gradient", "epochs": 5, "batch_size": 32},
-                                                          "seed": 4})
+        restore_train_state(
+            tmp_path,
+            like=start,
+            config={**RUN_CONFIG, "finetune": {"method": "gradient", "epochs": 5, "batch_size": 32}, "seed": 4},
+        )
     with pytest.raises(CheckpointError, match="no complete step 7; saved steps: \\[1\\]"):
         restore_train_state(tmp_path, like=start, step=7)
 
@@ -179,7 +189,10 @@ def test_model_round_trip_needs_no_template(problem, tmp_path):
     loaded, config = load_model(folder)
     assert config == {"model": {"degree": 1}}
     assert (loaded.membership, loaded.degree, loaded.type_reduction) == (
-        params.membership, params.degree, params.type_reduction)
+        params.membership,
+        params.degree,
+        params.type_reduction,
+    )
     np.testing.assert_array_equal(fuzzyjax.predict(loaded, x), fuzzyjax.predict(params, x))
     # saving again replaces the model and leaves no sibling folders behind
     save_model(folder, params, {"run": 2})

@@ -10,7 +10,6 @@ import yaml
 
 from fuzzyjax import cli
 
-
 # after a failed read of a damaged checkpoint, tensorstore callbacks report "Event loop is closed"
 # as unraisable exceptions (see tests/test_checkpoint.py); the CLI hides exactly those
 pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
@@ -22,8 +21,10 @@ def write_config(tmp_path: Path, data_path: Path) -> Path:
     config = {
         "data": {"path": str(data_path), "simulate": SIMULATE},
         "split": {"fraction": 0.5},
-        "fit": {"clustering": {"n_rules": 3, "fcm_m": 1.5},
-                "finetune": {"method": "gradient", "epochs": 4, "batch_size": 64, "steps_per_epoch": 2, "patience": 100}},
+        "fit": {
+            "clustering": {"n_rules": 3, "fcm_m": 1.5},
+            "finetune": {"method": "gradient", "epochs": 4, "batch_size": 64, "steps_per_epoch": 2, "patience": 100},
+        },
         "checkpoint": {"every": 2},
         "output": str(tmp_path / "run"),
         "record": {"trials": 2},
@@ -31,7 +32,6 @@ def write_config(tmp_path: Path, data_path: Path) -> Path:
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(config))
     return path
-
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +74,10 @@ BAD_CONFIGS = {  # --set override -> start of the message after "error: "
     "unknown key": (["fit.clustering.n_rule=3"], "fit.clustering: unknown key(s) ['n_rule']; allowed:"),
     "wrong type": (["checkpoint.every=often"], "checkpoint.every: must be int, got 'often'"),
     "out of range": (["split.fraction=1.5"], "split.fraction: must be in (0, 1), got 1.5"),
-    "missing data file": (["data.path=nowhere.npz", "data.simulate=nowhere.yaml"],
-                          "data.path: nowhere.npz not found, and data.simulate: nowhere.yaml not found"),
+    "missing data file": (
+        ["data.path=nowhere.npz", "data.simulate=nowhere.yaml"],
+        "data.path: nowhere.npz not found, and data.simulate: nowhere.yaml not found",
+    ),
 }
 
 
@@ -129,7 +131,7 @@ def test_deleted_checkpoints_and_model_are_reported(data_path, tmp_path, capsys)
 
 
 def test_interrupt_keeps_the_checkpoint_and_says_how_to_resume(trained, tmp_path, capsys, monkeypatch):
-    from fuzzyjax import runner
+    from fuzzyjax.cli import runner
 
     def interrupted(cfg, **kwargs):
         raise KeyboardInterrupt

@@ -53,9 +53,7 @@ def subclust_reference(x, ra, squash=1.25, accept=0.5, reject=0.15):
     lo, hi = x.min(0), x.max(0)
     xn = (x - lo) / (hi - lo)
     alpha, beta = 4.0 / ra**2, 4.0 / (squash * ra) ** 2
-    pot = np.array(
-        [sum(np.exp(-alpha * np.sum((xn[i] - xn[j]) ** 2)) for j in range(n)) for i in range(n)]
-    )
+    pot = np.array([sum(np.exp(-alpha * np.sum((xn[i] - xn[j]) ** 2)) for j in range(n)) for i in range(n)])
     ref = pot.max()
     centres, rejected = [], 0
     while True:

@@ -5,15 +5,20 @@ import json
 import numpy as np
 import pytest
 
-from fuzzyjax.data import Trials
+from fuzzyjax.sim.pressing.trials import Trials
 
 
 def make_trials(n=4, T=5, seed=0) -> Trials:
     rng = np.random.default_rng(seed)
-    arr = lambda: rng.normal(size=(n, T, 3)).astype(np.float32)  # noqa: E731
+    arr = lambda: rng.normal(size=(n, T, 3)).astype(np.float32)
     return Trials(
-        x=arr(), v=arr(), force=arr(), depth_level=np.array([0, 1, 2, 1][:n], np.int32), dt=0.01,
-        contact_force=arr(), material={"force_ref": rng.uniform(7, 9, n), "exponent": np.full(n, 1.6)},
+        x=arr(),
+        v=arr(),
+        force=arr(),
+        depth_level=np.array([0, 1, 2, 1][:n], np.int32),
+        dt=0.01,
+        contact_force=arr(),
+        material={"force_ref": rng.uniform(7, 9, n), "exponent": np.full(n, 1.6)},
         metadata=json.dumps({"config": {"trials": {"per_level": 1}}, "fuzzyjax_version": "test"}),
     )
 
@@ -23,8 +28,19 @@ def test_save_load_round_trip(tmp_path):
     path = tmp_path / "t.npz"
     trials.save(path)
     with np.load(path) as f:
-        assert sorted(f.files) == sorted(["x", "v", "force", "depth_level", "dt", "contact_force",
-                                          "material_force_ref", "material_exponent", "metadata"])
+        assert sorted(f.files) == sorted(
+            [
+                "x",
+                "v",
+                "force",
+                "depth_level",
+                "dt",
+                "contact_force",
+                "material_force_ref",
+                "material_exponent",
+                "metadata",
+            ]
+        )
         assert f["dt"].shape == () and f["metadata"].dtype.kind == "U"
     loaded = Trials.load(path)
     for name in ("x", "v", "force", "contact_force", "depth_level"):

@@ -4,13 +4,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import EXPERIMENT_LSTSQ
 
 from fuzzyjax import metrics
-from fuzzyjax.baselines import MODEL_NAMES, kelvin_voigt_coefficients, model_spec
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig
-from conftest import EXPERIMENT_LSTSQ
-from fuzzyjax.data import stratified_split, validation_split
 from fuzzyjax.fit import fit_rules, sample_centres
+from fuzzyjax.force.data import stratified_split, validation_split
+from fuzzyjax.force.models import MODEL_NAMES, kelvin_voigt_coefficients, model_spec
 from fuzzyjax.polynomial import dynamics_inputs
 from fuzzyjax.sweep import evaluate, fit_many
 
@@ -63,8 +63,12 @@ def spring_damper_trials(n_trials=6, T=400, dt=0.01, seed=0, n_axes=3):
     rng = np.random.default_rng(seed)
     t = np.arange(T) * dt
     # equal amplitudes: test trials stay inside the range the training trials cover
-    x = np.stack([np.stack([0.8 * np.sin(w * t + p) for w, p in rng.uniform([2, 0], [6, 6], (n_axes, 2))], -1)
-                  for _ in range(n_trials)])
+    x = np.stack(
+        [
+            np.stack([0.8 * np.sin(w * t + p) for w, p in rng.uniform([2, 0], [6, 6], (n_axes, 2))], -1)
+            for _ in range(n_trials)
+        ]
+    )
     v = np.gradient(x, dt, axis=1)
     return x.astype(np.float32), v.astype(np.float32), dt
 
@@ -81,8 +85,16 @@ def test_lkv_recovers_stiffness_and_damping_matrices(x64):
     zf, uf, yf = (jnp.asarray(a).reshape(-1, a.shape[-1]) for a in (z, u, y))
     cols = spec.columns(3)
     w = jnp.ones(zf.shape[0])
-    params, _ = fit_rules(zf, yf, uf[:, cols], w, jnp.zeros_like(w), sample_centres(zf, w, 1, jax.random.key(0)),
-                          jax.random.key(1), spec.config)
+    params, _ = fit_rules(
+        zf,
+        yf,
+        uf[:, cols],
+        w,
+        jnp.zeros_like(w),
+        sample_centres(zf, w, 1, jax.random.key(0)),
+        jax.random.key(1),
+        spec.config,
+    )
     K_hat, C_hat, f_hat = kelvin_voigt_coefficients(params, 3)
     np.testing.assert_allclose(K_hat, K, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(C_hat, C, rtol=1e-6, atol=1e-6)
@@ -108,21 +120,32 @@ def tiny_sweep():
     levels = np.array([0, 0, 1, 1, 2, 2])
     masks = np.stack([stratified_split(levels, f, s) for f in (0.34, 0.5) for s in range(2)])
     keys = jax.random.split(jax.random.key(0), 4)
-    base = FitConfig(clustering=ClusteringConfig(n_rules=2, fcm_m=1.5), lstsq=EXPERIMENT_LSTSQ,
-                     finetune=FinetuneConfig(method="gradient", epochs=5, batch_size=64, steps_per_epoch=2))
+    base = FitConfig(
+        clustering=ClusteringConfig(n_rules=2, fcm_m=1.5),
+        lstsq=EXPERIMENT_LSTSQ,
+        finetune=FinetuneConfig(method="gradient", epochs=5, batch_size=64, steps_per_epoch=2),
+    )
     return z, u, y, levels, masks, keys, base
 
 
 def test_vmapped_sweep_equals_separate_fits(tiny_sweep):
     z, u, y, levels, masks, keys, base = tiny_sweep
-    spec = model_spec("it2pfmbl", base)
+    spec = model_spec("it2pfmbl", base).config
     trials, t, _ = z.shape
-    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)  # noqa: E731
+    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)
     weights = jnp.repeat(jnp.asarray(masks, jnp.float32), t, axis=1)
     batched = fit_many(spec, flat(z), flat(y), flat(u), weights, jnp.zeros_like(weights), keys, batch_size=2)
     for i in range(len(keys)):
-        single = fit_many(spec, flat(z), flat(y), flat(u), weights[i:i + 1], jnp.zeros_like(weights[i:i + 1]),
-                          keys[i:i + 1], batch_size=None)
+        single = fit_many(
+            spec,
+            flat(z),
+            flat(y),
+            flat(u),
+            weights[i : i + 1],
+            jnp.zeros_like(weights[i : i + 1]),
+            keys[i : i + 1],
+            batch_size=None,
+        )
         for a, b in zip(jax.tree_util.tree_leaves(single), jax.tree_util.tree_leaves(batched)):
             np.testing.assert_allclose(a[0], b[i], rtol=2e-3, atol=2e-4)
     res = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2)
@@ -133,6 +156,8 @@ def test_vmapped_sweep_equals_separate_fits(tiny_sweep):
 
 def test_fuzzy_models_beat_lkv_on_a_cubic_spring(tiny_sweep):
     z, u, y, levels, masks, keys, base = tiny_sweep
-    lkv = evaluate(model_spec("lkv", base), z, u, y, y, masks, keys, levels)
-    it2 = evaluate(model_spec("it2pfmbl_ls", base), z, u, y, y, masks, keys, levels)
+    lkv, it2 = (
+        evaluate(s.config, z, s.signal_of(u), y, y, masks, keys, levels)
+        for s in (model_spec("lkv", base), model_spec("it2pfmbl_ls", base))
+    )
     assert np.all(it2["rmse"] < 0.5 * lkv["rmse"]), (it2["rmse"], lkv["rmse"])

@@ -1,3 +1,4 @@
+import dataclasses
 import functools
 
 import jax
@@ -19,11 +20,18 @@ def true_system(dtype):
     k = n_monomials(d, deg) * q
     rng = np.random.default_rng(0)
     centres = np.array([[-2.0, 0.0], [2.0, 1.5], [0.0, -2.5]])
-    scaler = Scaler(z_mean=jnp.zeros(d, dtype), z_scale=jnp.ones(d, dtype), u_scale=jnp.ones(q, dtype),
-                    y_scale=jnp.ones(m, dtype))
+    scaler = Scaler(
+        z_mean=jnp.zeros(d, dtype), z_scale=jnp.ones(d, dtype), u_scale=jnp.ones(q, dtype), y_scale=jnp.ones(m, dtype)
+    )
     # narrow true rules: cross-firing between blobs is below 1e-20, so each blob is locally polynomial
-    p = init_params(jnp.asarray(centres, dtype), jnp.full((3, d), 0.25, dtype), jnp.full((3, d), 0.05, dtype),
-                    jnp.asarray(rng.normal(size=(3, m, k)), dtype), scaler, degree=deg)
+    p = init_params(
+        jnp.asarray(centres, dtype),
+        jnp.full((3, d), 0.25, dtype),
+        jnp.full((3, d), 0.05, dtype),
+        jnp.asarray(rng.normal(size=(3, m, k)), dtype),
+        scaler,
+        degree=deg,
+    )
     return p, centres
 
 
@@ -39,8 +47,12 @@ def test_recovers_known_polynomial_fuzzy_system(x64, mode):
     true, centres = true_system(jnp.float64)
     z, u = blob_data(centres, 150, jnp.float64)
     y = fuzzyjax.predict(true, z, u)
-    cfg = FitConfig(model=ModelConfig(degree=2), lstsq=LstsqConfig(mode=mode, ridge=1e-13),
-                    finetune=FinetuneConfig(epochs=0), clustering=ClusteringConfig(radius=0.3))
+    cfg = FitConfig(
+        model=ModelConfig(degree=2),
+        lstsq=LstsqConfig(mode=mode, ridge=1e-13),
+        finetune=FinetuneConfig(epochs=0),
+        clustering=ClusteringConfig(radius=0.3),
+    )
     params = fuzzyjax.fit(z, y, u, config=cfg, key=0)
     assert params.n_rules == 3
     found = np.asarray(params.centres * params.scaler.z_scale + params.scaler.z_mean)
@@ -91,7 +103,7 @@ def test_finetuning_improves_or_keeps_validation_error(type_reduction):
     val[600:] = 1.0
     cfg = FitConfig(model=ModelConfig(type_reduction=type_reduction), finetune=FinetuneConfig(epochs=200))
     params, info = fuzzyjax.fit(x, y, config=cfg, weights=1 - val, val_weights=val, key=0, return_info=True)
-    mse = lambda p: float(np.mean((np.asarray(fuzzyjax.predict(p, x[600:]))[:, 0] - y[600:]) ** 2))  # noqa: E731
+    mse = lambda p: float(np.mean((np.asarray(fuzzyjax.predict(p, x[600:]))[:, 0] - y[600:]) ** 2))
     assert mse(params) <= mse(info.ls_params) * (1 + 1e-6)
     assert mse(params) < 0.9 * mse(info.ls_params)  # and it does help on this problem
     hist = np.asarray(info.train_state.history)
@@ -111,15 +123,19 @@ def test_zero_weights_equal_fitting_the_subset():
 def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
     x, y = smooth_problem(400, 8)
     z, yy, u, _, _ = fuzzyjax.fit.__globals__["check_data"](x, y)
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=4), model=ModelConfig(type_reduction=type_reduction),
-                    finetune=FinetuneConfig(epochs=20))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=4),
+        model=ModelConfig(type_reduction=type_reduction),
+        finetune=FinetuneConfig(epochs=20),
+    )
     rng = np.random.default_rng(9)
     W = jnp.asarray((rng.uniform(size=(3, 400)) < 0.6).astype(np.float32))
     keys = jax.random.split(jax.random.key(0), 3)
     centres0 = jnp.asarray(fuzzyjax.initial_centres(z, jnp.ones(400), cfg, jax.random.key(1)))
     core = functools.partial(fuzzyjax.fit_rules, config=cfg)
     batched, _ = jax.vmap(core, in_axes=(None, None, None, 0, None, None, 0))(
-        z, yy, u, W, jnp.zeros(400), centres0, keys)
+        z, yy, u, W, jnp.zeros(400), centres0, keys
+    )
     for i in range(3):
         single, _ = core(z, yy, u, W[i], jnp.zeros(400), centres0, keys[i])
         for a, b in zip(jax.tree_util.tree_leaves(single), jax.tree_util.tree_leaves(batched)):
@@ -130,7 +146,8 @@ def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
 def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
     """``stop_rows`` = the sweep's count of early-stopping rows gives the same fine-tuning as the
     loss over all rows (float64: the same sums up to rounding); one row fewer drops a row."""
-    from fuzzyjax.sweep import _point_keys, _stop_counts
+    from fuzzyjax.fit import stage_keys
+    from fuzzyjax.sweep import _stop_counts
 
     x, y = smooth_problem(400, 8)
     z, yy, u, _, _ = fuzzyjax.fit.__globals__["check_data"](x, y)
@@ -139,16 +156,20 @@ def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
     vw = jnp.zeros(400)
     if case == "validation set":
         vw = jnp.where(w > 0, 0.0, jnp.asarray(rng.uniform(size=400) < 0.3, jnp.float64))
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), finetune=FinetuneConfig(
-        epochs=15, patience=4, val_fraction=0.0 if case == "training loss" else 0.2))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=3),
+        finetune=FinetuneConfig(epochs=15, patience=4, val_fraction=0.0 if case == "training loss" else 0.2),
+    )
     key = jax.random.key(4)
     count = int(_stop_counts(w[None], vw[None], key[None], cfg)[0])
     expected = {"random split": (40, 140), "validation set": (30, 80), "training loss": (200, 280)}[case]
     assert expected[0] < count < expected[1]
     centres0 = jnp.asarray(fuzzyjax.initial_centres(z, jnp.ones(400), cfg, jax.random.key(1)))
-    k_fit = _point_keys(key)[1]
-    hist = {rows: np.asarray(fuzzyjax.fit_rules(z, yy, u, w, vw, centres0, k_fit, cfg, rows)[1].train_state.history)
-            for rows in (None, count, count - 1)}
+    k_fit = stage_keys(key)[1]
+    hist = {
+        rows: np.asarray(fuzzyjax.fit_rules(z, yy, u, w, vw, centres0, k_fit, cfg, rows)[1].train_state.history)
+        for rows in (None, count, count - 1)
+    }
     np.testing.assert_allclose(hist[count], hist[None], rtol=1e-12)
     assert np.nanmax(np.abs(hist[count - 1][:, 1] - hist[None][:, 1])) > 1e-9
 
@@ -166,33 +187,57 @@ def test_deterministic_from_seed_and_no_recompile():
 
 def test_warns_when_data_are_too_few_for_the_coefficients():
     x, y = smooth_problem(12, 11)
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), model=ModelConfig(degree=3), finetune=FinetuneConfig(epochs=0))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=3), model=ModelConfig(degree=3), finetune=FinetuneConfig(epochs=0)
+    )
     with pytest.warns(UserWarning, match="too few training samples"):
         params = fuzzyjax.fit(x, y, config=cfg, key=0)
     assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(params))
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(z=np.zeros((10, 2)), y=np.zeros(9)), "y: must be"),
-    (dict(z=np.zeros(10), y=np.zeros(10)), "z: must be"),
-    (dict(z=np.zeros((10, 2)), y=np.zeros(10), u=np.zeros((9, 1))), "u: must be"),
-    (dict(z=np.full((10, 2), np.nan), y=np.zeros(10)), "z: contains NaN"),
-    (dict(z=np.zeros((10, 2)), y=np.full(10, np.inf)), "y: contains NaN"),
-    (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=np.zeros(10)), "weights: the selection is empty"),
-    (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=-np.ones(10)), "weights: must be nonnegative"),
-    (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=np.ones(3)), "weights: must have shape"),
-    (dict(z=np.zeros((10, 2)), y=np.zeros(10), config=FitConfig(model=ModelConfig(degree=4))), "model.degree"),
-    (dict(z=np.zeros((10, 2)), y=np.zeros(10), config=FitConfig(clustering=ClusteringConfig(n_rules=0))), "clustering.n_rules"),
-    (dict(z=np.random.default_rng(0).normal(size=(10, 2)), y=np.zeros(10),
-          config=FitConfig(clustering=ClusteringConfig(n_rules=11))), "clustering.n_rules"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(z=np.zeros((10, 2)), y=np.zeros(9)), "y: must be"),
+        (dict(z=np.zeros(10), y=np.zeros(10)), "z: must be"),
+        (dict(z=np.zeros((10, 2)), y=np.zeros(10), u=np.zeros((9, 1))), "u: must be"),
+        (dict(z=np.full((10, 2), np.nan), y=np.zeros(10)), "z: contains NaN"),
+        (dict(z=np.zeros((10, 2)), y=np.full(10, np.inf)), "y: contains NaN"),
+        (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=np.zeros(10)), "weights: the selection is empty"),
+        (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=-np.ones(10)), "weights: must be nonnegative"),
+        (dict(z=np.zeros((10, 2)), y=np.zeros(10), weights=np.ones(3)), "weights: must have shape"),
+        (
+            dict(
+                z=np.random.default_rng(0).normal(size=(10, 2)),
+                y=np.zeros(10),
+                config=FitConfig(clustering=ClusteringConfig(n_rules=11)),
+            ),
+            "clustering.n_rules",
+        ),
+    ],
+)
 def test_bad_input_raises_value_error_naming_the_argument(kwargs, match):
     with pytest.raises(ValueError, match=match):
         fuzzyjax.fit(**kwargs)
 
 
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: ModelConfig(degree=4), "^model.degree: must be in 0..3, got 4$"),
+        (lambda: ClusteringConfig(n_rules=0), "^clustering.n_rules: must be null or in 1..256, got 0$"),
+        (lambda: dataclasses.replace(FitConfig().finetune, epochs=-1), "^finetune.epochs: must be >= 0, got -1$"),
+    ],
+)
+def test_configs_validate_when_built(build, match):
+    """Every way of building a config validates it, ``dataclasses.replace`` included."""
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
 def test_config_from_dict_errors_name_the_key_path():
-    from fuzzyjax.config import from_dict
+    from fuzzyjax.schema import from_dict
+
     cfg = from_dict(FitConfig, {"model": {"degree": 2}, "finetune": {"freeze": ["centres"]}})
     assert cfg.model.degree == 2 and cfg.finetune.freeze == ("centres",)
     with pytest.raises(ValueError, match=r"model: unknown key\(s\) \['degre'\]"):

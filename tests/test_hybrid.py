@@ -23,9 +23,12 @@ def _problem(n=240, seed=0):
 
 
 def _ls_params(z, y, lstsq, degree=1, n_rules=4, membership="gauss_std", reduction="b_weighted"):
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=n_rules),
-                    model=ModelConfig(degree=degree, membership=membership, type_reduction=reduction),
-                    lstsq=lstsq, finetune=FinetuneConfig(epochs=0))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=n_rules),
+        model=ModelConfig(degree=degree, membership=membership, type_reduction=reduction),
+        lstsq=lstsq,
+        finetune=FinetuneConfig(epochs=0),
+    )
     params = fuzzyjax.fit(z, y, config=cfg, key=0)
     # move b off 1/2 so that the b-weighted reduction is not Nie–Tan's
     return dataclasses.replace(params, raw_b=params.raw_b + jnp.linspace(-0.5, 0.5, params.n_rules)[:, None])
@@ -33,7 +36,9 @@ def _ls_params(z, y, lstsq, degree=1, n_rules=4, membership="gauss_std", reducti
 
 def _batch(params, z, y, ls):
     z, y = jnp.asarray(z), jnp.asarray(y).reshape(-1, 1)
-    pen = coefficient_penalty(z.shape[1], params.degree, 1, Penalty(jnp.asarray(ls.ridge), jnp.asarray(ls.degree_penalty)))
+    pen = coefficient_penalty(
+        z.shape[1], params.degree, 1, Penalty(jnp.asarray(ls.ridge), jnp.asarray(ls.degree_penalty))
+    )
     n = z.shape[0]
     return Batch(z, jnp.ones((n, 1)), y, jnp.ones(n), jnp.zeros(n), penalty=pen)
 
@@ -54,10 +59,14 @@ def _premise_fd(f, params, eps=1e-6):
     return out
 
 
-@pytest.mark.parametrize("ls", [LstsqConfig(mode="global", huber_delta=None, ridge=1e-4, degree_penalty=1e-3),
-                                pytest.param(LstsqConfig(mode="local", huber_delta=None, ridge=1e-3),
-                                             marks=pytest.mark.slow)],
-                         ids=["envelope", "through-solve"])
+@pytest.mark.parametrize(
+    "ls",
+    [
+        LstsqConfig(mode="global", huber_delta=None, ridge=1e-4, degree_penalty=1e-3),
+        pytest.param(LstsqConfig(mode="local", huber_delta=None, ridge=1e-3), marks=pytest.mark.slow),
+    ],
+    ids=["envelope", "through-solve"],
+)
 def test_projected_gradient_matches_finite_differences(x64, ls):
     z, y = _problem()
     params = _ls_params(z, y, ls)
@@ -69,7 +78,7 @@ def test_projected_gradient_matches_finite_differences(x64, ls):
         p = dataclasses.replace(p, theta=solve_consequents(p, batch, ls))
         return projected_objective(p, batch, cfg, ls)
 
-    true_value = lambda p: float(value(p))  # noqa: E731
+    true_value = lambda p: float(value(p))
 
     at_optimum = dataclasses.replace(params, theta=solve_consequents(params, batch, ls))
     grad = jax.grad(projected_objective)(at_optimum, batch, cfg, ls)
@@ -107,8 +116,11 @@ def test_hybrid_fit_reaches_the_exact_optimum_of_a_linear_problem(x64):
     rng = np.random.default_rng(3)
     z = rng.uniform(-1, 1, (300, 2))
     y = 1.0 + 2.0 * z[:, 0] - 0.5 * z[:, 1]  # any rule mix reproduces an affine target exactly
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-14),
-                    finetune=FinetuneConfig(method="hybrid", epochs=20, val_fraction=0.0))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=3),
+        lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-14),
+        finetune=FinetuneConfig(method="hybrid", epochs=20, val_fraction=0.0),
+    )
     params, info = fuzzyjax.fit(z, y, config=cfg, key=0, return_info=True)
     assert int(info.train_state.step) == 20
     np.testing.assert_allclose(np.asarray(fuzzyjax.predict(params, z))[:, 0], y, atol=1e-9)
@@ -117,8 +129,11 @@ def test_hybrid_fit_reaches_the_exact_optimum_of_a_linear_problem(x64):
 @pytest.mark.slow
 def test_hybrid_training_lowers_the_loss_and_moves_only_the_premise():
     z, y = _problem(400)
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=4), lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-6),
-                    finetune=FinetuneConfig(method="hybrid", epochs=200, val_fraction=0.0, patience=1000))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=4),
+        lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-6),
+        finetune=FinetuneConfig(method="hybrid", epochs=200, val_fraction=0.0, patience=1000),
+    )
     params, info = fuzzyjax.fit(z, y, config=cfg, key=0, return_info=True)
     hist = np.asarray(info.train_state.history)
     assert hist[-1, 0] < 0.7 * hist[0, 0]
@@ -126,16 +141,21 @@ def test_hybrid_training_lowers_the_loss_and_moves_only_the_premise():
     # the consequents of the result are the LS optimum of its premise
     ls = cfg.lstsq
     batch = _batch(params, z, y, ls)._replace(z=jnp.asarray(z, jnp.float32), y=jnp.asarray(y, jnp.float32)[:, None])
-    np.testing.assert_allclose(np.asarray(params.theta), np.asarray(solve_consequents(params, batch, ls)),
-                               rtol=2e-3, atol=2e-4)
+    np.testing.assert_allclose(
+        np.asarray(params.theta), np.asarray(solve_consequents(params, batch, ls)), rtol=2e-3, atol=2e-4
+    )
 
 
 def test_degree_penalty_shrinks_toward_takagi_sugeno(x64):
     """A huge degree penalty leaves only the constant monomial: the T-S (degree-0) model."""
     z, y = _problem(300)
     base = dict(clustering=ClusteringConfig(n_rules=3), finetune=FinetuneConfig(epochs=0))
-    poly = fuzzyjax.fit(z, y, config=FitConfig(model=ModelConfig(degree=2),
-                                               lstsq=LstsqConfig(ridge=1e-6, degree_penalty=1e9), **base), key=0)
+    poly = fuzzyjax.fit(
+        z,
+        y,
+        config=FitConfig(model=ModelConfig(degree=2), lstsq=LstsqConfig(ridge=1e-6, degree_penalty=1e9), **base),
+        key=0,
+    )
     ts = fuzzyjax.fit(z, y, config=FitConfig(model=ModelConfig(degree=0), lstsq=LstsqConfig(ridge=1e-6), **base), key=0)
     assert np.abs(np.asarray(poly.theta[..., 1:])).max() < 1e-6
     np.testing.assert_allclose(np.asarray(poly.theta[..., :1]), np.asarray(ts.theta), rtol=1e-5, atol=1e-8)
@@ -146,8 +166,11 @@ def test_penalty_is_in_the_training_objective():
     z, y = _problem(300)
     norms = []
     for ridge in (1e-8, 1e-1):
-        cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), lstsq=LstsqConfig(ridge=ridge),
-                        finetune=FinetuneConfig(method="gradient", epochs=100, val_fraction=0.0, patience=1000))
+        cfg = FitConfig(
+            clustering=ClusteringConfig(n_rules=3),
+            lstsq=LstsqConfig(ridge=ridge),
+            finetune=FinetuneConfig(method="gradient", epochs=100, val_fraction=0.0, patience=1000),
+        )
         params = fuzzyjax.fit(z, y, config=cfg, key=0)
         norms.append(float(jnp.sum(params.theta**2)))
     assert norms[1] < 0.5 * norms[0]
@@ -155,7 +178,7 @@ def test_penalty_is_in_the_training_objective():
 
 def test_hybrid_refuses_minibatches():
     with pytest.raises(ValueError, match="finetune.batch_size"):
-        FitConfig(finetune=FinetuneConfig(method="hybrid", batch_size=32)).validate()
+        FitConfig(finetune=FinetuneConfig(method="hybrid", batch_size=32))
 
 
 LM_LS = LstsqConfig(mode="global", huber_delta=None, ridge=1e-4, degree_penalty=1e-3)
@@ -177,8 +200,11 @@ def test_residuals_are_the_projected_objective(x64):
 def _two_rule_truth():
     """Noise-free data of a known 2-rule, degree-1 model on a 1-D premise (nonlinear in the premise)."""
     z = np.linspace(-3, 3, 161)[:, None]
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=2), lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-12),
-                    finetune=FinetuneConfig(epochs=0))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=2),
+        lstsq=LstsqConfig(mode="global", huber_delta=None, ridge=1e-12),
+        finetune=FinetuneConfig(epochs=0),
+    )
     truth = fuzzyjax.fit(z, np.tanh(z[:, 0]), config=cfg, key=0)
     truth = dataclasses.replace(truth, centres=jnp.asarray([[-1.0], [1.2]]), raw_sigma=truth.raw_sigma - 0.3)
     y = np.asarray(fuzzyjax.predict(truth, z))[:, 0]
@@ -201,24 +227,31 @@ def test_lm_recovers_a_known_model_where_adam_does_not(x64):
 
 def test_lm_under_vmap_matches_separate_fits():
     z, y = _problem(160)
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=3), model=ModelConfig(degree=1), lstsq=LM_LS,
-                    finetune=FinetuneConfig(method="lm", epochs=8, val_fraction=0.0))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=3),
+        model=ModelConfig(degree=1),
+        lstsq=LM_LS,
+        finetune=FinetuneConfig(method="lm", epochs=8, val_fraction=0.0),
+    )
     z, y = jnp.asarray(z, jnp.float32), jnp.asarray(y, jnp.float32)[:, None]
     u = jnp.ones((len(z), 1), jnp.float32)
     w = jnp.stack([jnp.ones(len(z)), (jnp.arange(len(z)) % 3 > 0).astype(jnp.float32)])
     centres0 = initial_centres(z, jnp.ones(len(z)), cfg, jax.random.key(0))
     keys = jax.random.split(jax.random.key(1), 2)
-    run = lambda wi, k: fit_rules(z, y, u, wi, jnp.zeros(len(z)), centres0, k, cfg)[0].centres  # noqa: E731
+    run = lambda wi, k: fit_rules(z, y, u, wi, jnp.zeros(len(z)), centres0, k, cfg)[0].centres
     batched = jax.vmap(run)(w, keys)
     for i in range(2):
         np.testing.assert_allclose(batched[i], run(w[i], keys[i]), rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize("finetune, message", [
-    (FinetuneConfig(method="lm", loss="huber"), "finetune.loss: must be 'mse' for method 'lm'"),
-    (FinetuneConfig(method="lm", freeze=("centres", "spreads", "type_reduction")), "finetune.freeze: method 'lm'"),
-    (FinetuneConfig(method="lm", batch_size=64), "finetune.batch_size: must be null for method 'lm'"),
-])
+@pytest.mark.parametrize(
+    "finetune, message",
+    [
+        (dict(method="lm", loss="huber"), "finetune.loss: must be 'mse' for method 'lm'"),
+        (dict(method="lm", freeze=("centres", "spreads", "type_reduction")), "finetune.freeze: method 'lm'"),
+        (dict(method="lm", batch_size=64), "finetune.batch_size: must be null for method 'lm'"),
+    ],
+)
 def test_lm_config_errors(finetune, message):
     with pytest.raises(ValueError, match=message):
-        FitConfig(finetune=finetune).validate()
+        FinetuneConfig(**finetune)

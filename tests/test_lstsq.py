@@ -40,8 +40,9 @@ def test_ridge_solve_with_chunked_gram_equals_one_chunk(x64, monkeypatch):
     X, y, w = rng.normal(size=(300, 5)), rng.normal(size=300), rng.uniform(0, 3, 300)
     whole = lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6)
     monkeypatch.setattr(lstsq, "GRAM_CHUNK", 64)  # ridge_solve reads it at call time
-    np.testing.assert_allclose(lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6), whole,
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        lstsq.ridge_solve(jnp.asarray(X), jnp.asarray(y), jnp.asarray(w), 1e-6), whole, rtol=1e-12
+    )
 
 
 def test_ridge_matches_closed_form(x64):
@@ -126,12 +127,16 @@ def test_local_and_global_modes_match_numpy(x64):
     w = rng.uniform(0.5, 1.0, n)
     Y = rng.normal(size=(n, m))
     kw = dict(ridge=1e-14, huber_delta=None)
-    local = lstsq.fit_rule_coefficients(jnp.asarray(F), jnp.asarray(Y), jnp.asarray(firing), jnp.asarray(w), mode="local", **kw)
+    local = lstsq.fit_rule_coefficients(
+        jnp.asarray(F), jnp.asarray(Y), jnp.asarray(firing), jnp.asarray(w), mode="local", **kw
+    )
     for rule in range(r):
         sw = np.sqrt(w * firing[:, rule])
         want = np.linalg.lstsq(F * sw[:, None], Y * sw[:, None], rcond=None)[0].T
         np.testing.assert_allclose(local[rule], want, rtol=1e-7, atol=1e-9)
-    glob = lstsq.fit_rule_coefficients(jnp.asarray(F), jnp.asarray(Y), jnp.asarray(firing), jnp.asarray(w), mode="global", **kw)
+    glob = lstsq.fit_rule_coefficients(
+        jnp.asarray(F), jnp.asarray(Y), jnp.asarray(firing), jnp.asarray(w), mode="global", **kw
+    )
     Xg = (firing[:, :, None] * F[:, None, :]).reshape(n, r * k)
     sw = np.sqrt(w)
     want = np.linalg.lstsq(Xg * sw[:, None], Y * sw[:, None], rcond=None)[0]  # (r*k, m)

@@ -11,16 +11,11 @@ import pytest
 from test_sharding import assert_same, tiny
 
 from fuzzyjax import memory, sweep
-from fuzzyjax.baselines import model_spec
-from fuzzyjax.config import (
-    ClusteringConfig,
-    FewshotConfig,
-    FinetuneConfig,
-    FitConfig,
-    ModelConfig,
-    from_dict,
-)
+from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, ModelConfig
+from fuzzyjax.force.config import FewshotConfig
+from fuzzyjax.force.models import model_spec
 from fuzzyjax.model import Scaler, init_params
+from fuzzyjax.schema import from_dict
 
 
 @pytest.fixture(scope="module")
@@ -30,41 +25,62 @@ def sweep3():
 
 def _random_data(n, axes=3):
     rng = np.random.default_rng(0)
-    return (rng.normal(size=(n, 3 * axes)).astype(np.float32), rng.normal(size=(n, 3 * axes + 1)).astype(np.float32),
-            rng.normal(size=(n, axes)).astype(np.float32))
+    return (
+        rng.normal(size=(n, 3 * axes)).astype(np.float32),
+        rng.normal(size=(n, 3 * axes + 1)).astype(np.float32),
+        rng.normal(size=(n, axes)).astype(np.float32),
+    )
 
 
-@pytest.mark.parametrize(("name", "n", "rules", "degree", "batch"), [
-    ("it2pfmbl", 1000, 3, 1, 2),
-    ("it2pfmbl", 1000, 2, 2, 1),
-    ("lkv", 1000, 1, 0, 1),
-    ("it2pfmbl", 20000, 3, 1, 1),  # N > lstsq.GRAM_CHUNK: the Gram matrices summed in chunks
-])
+@pytest.mark.parametrize(
+    ("name", "n", "rules", "degree", "batch"),
+    [
+        ("it2pfmbl", 1000, 3, 1, 2),
+        ("it2pfmbl", 1000, 2, 2, 1),
+        ("lkv", 1000, 1, 0, 1),
+        ("it2pfmbl", 20000, 3, 1, 1),  # N > lstsq.GRAM_CHUNK: the Gram matrices summed in chunks
+    ],
+)
 def test_fit_bytes_within_stated_factor_of_compiled(name, n, rules, degree, batch):
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=rules, fcm_m=1.5), model=ModelConfig(degree=degree),
-                    finetune=FinetuneConfig(method="gradient", epochs=5, batch_size=256, steps_per_epoch=2))
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=rules, fcm_m=1.5),
+        model=ModelConfig(degree=degree),
+        finetune=FinetuneConfig(method="gradient", epochs=5, batch_size=256, steps_per_epoch=2),
+    )
     spec = model_spec(name, cfg)
     z, u, y = _random_data(n)
     w = jnp.ones((batch, n))
     keys = jax.random.split(jax.random.key(0), batch)
-    compiled = sweep._fit_points.lower(spec, z, y, u, w, 0 * w, keys, batch_size=batch, mesh=None).compile()
+    su = spec.signal_of(u)
+    compiled = sweep._fit_points.lower(spec.config, z, y, su, w, 0 * w, keys, batch_size=batch, mesh=None).compile()
     temp = compiled.memory_analysis().temp_size_in_bytes
     c = spec.config
-    model = batch * memory.fit_point_bytes(n, c.clustering.n_rules, 9, len(spec.columns(3)), 3, c.model.degree,
-                                           robust=c.lstsq.huber_delta is not None)
+    model = batch * memory.fit_point_bytes(
+        n, c.clustering.n_rules, 9, su.shape[1], 3, c.model.degree, robust=c.lstsq.huber_delta is not None
+    )
     assert 1 / memory.STATED_FACTOR <= temp / model <= memory.STATED_FACTOR, (temp, model)
 
 
 @pytest.mark.parametrize(("rules", "degree", "chunk"), [(6, 1, None), (6, 0, None), (3, 2, 256)])
 def test_predict_bytes_within_stated_factor_of_compiled(rules, degree, chunk):
     n, d, q, m, batch = 2000, 9, 10, 3, 2
-    spec = model_spec("it2pfmbl", FitConfig(clustering=ClusteringConfig(n_rules=rules), model=ModelConfig(degree=degree)))
+    spec = model_spec(
+        "it2pfmbl", FitConfig(clustering=ClusteringConfig(n_rules=rules), model=ModelConfig(degree=degree))
+    )
     k = memory.regressors(d, q, degree)
-    one = init_params(jnp.zeros((rules, d)), jnp.ones((rules, d)), jnp.full((rules, d), 0.1), jnp.zeros((rules, m, k)),
-                      Scaler(jnp.zeros(d), jnp.ones(d), jnp.ones(q), jnp.ones(m)), degree=degree)
+    one = init_params(
+        jnp.zeros((rules, d)),
+        jnp.ones((rules, d)),
+        jnp.full((rules, d), 0.1),
+        jnp.zeros((rules, m, k)),
+        Scaler(jnp.zeros(d), jnp.ones(d), jnp.ones(q), jnp.ones(m)),
+        degree=degree,
+    )
     params = jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *a.shape)), one)
     z, u, _ = _random_data(n)
-    compiled = sweep._predict_points.lower(spec, params, z, u, batch_size=batch, chunk_size=chunk, mesh=None).compile()
+    compiled = sweep._predict_points.lower(
+        spec.config, params, z, u, batch_size=batch, chunk_size=chunk, mesh=None
+    ).compile()
     temp = compiled.memory_analysis().temp_size_in_bytes
     model = batch * (chunk or n) * memory.predict_sample_bytes(rules, d, q, m, degree)
     assert 1 / memory.STATED_FACTOR <= temp / model <= memory.STATED_FACTOR, (temp, model)
@@ -108,8 +124,10 @@ def test_chunked_predictions_and_metrics_equal_unchunked(sweep3):
         # XLA:CPU blocks the firing matmul differently: float32 tolerance, not bitwise
         np.testing.assert_allclose(chunked, whole, rtol=1e-5, atol=1e-5)
     args = (spec, z, u, y, y, masks, keys, levels)
-    assert_same(sweep.evaluate(*args, batch_size=3, devices=1, chunk_size=None),
-                sweep.evaluate(*args, batch_size=3, devices=1, chunk_size=50))
+    assert_same(
+        sweep.evaluate(*args, batch_size=3, devices=1, chunk_size=None),
+        sweep.evaluate(*args, batch_size=3, devices=1, chunk_size=50),
+    )
 
 
 def test_auto_batch_size_equals_one_and_all(sweep3, monkeypatch, capsys):
@@ -143,4 +161,3 @@ def test_bad_batch_and_chunk_sizes_name_the_field(sweep3):
         from_dict(FewshotConfig, {"sweep": {"batch_size": 0}, "fit": fit})
     with pytest.raises(ValueError, match=r"^sweep\.batch_size: must be int or 'auto', got 2\.5"):
         from_dict(FewshotConfig, {"sweep": {"batch_size": 2.5}, "fit": fit})
-

@@ -6,20 +6,34 @@ import numpy as np
 import pytest
 
 from benchmarks import numpy_reference as ref
-from fuzzyjax import model
-from fuzzyjax.model import Scaler, init_params, karnik_mendel
+from fuzzyjax import model, type_reduction
+from fuzzyjax.model import Scaler, init_params
 from fuzzyjax.polynomial import n_monomials
+from fuzzyjax.type_reduction import karnik_mendel
 
 
 def random_params(key, R=4, d=3, q=2, m=2, degree=2, kind="gauss_std", tr="b_weighted", b_per_output=True):
     ks = jax.random.split(key, 8)
     k = n_monomials(d, degree) * q
-    scaler = Scaler(z_mean=jax.random.normal(ks[0], (d,)), z_scale=1 + jax.random.uniform(ks[1], (d,)),
-                    u_scale=1 + jax.random.uniform(ks[2], (q,)), y_scale=1 + jax.random.uniform(ks[3], (m,)))
-    p = init_params(jax.random.normal(ks[4], (R, d)), 0.6 + jax.random.uniform(ks[5], (R, d)),
-                    0.3 * jax.random.uniform(ks[6], (R, d)), 0.5 * jax.random.normal(ks[7], (R, m, k)), scaler,
-                    membership_kind=kind, degree=degree, type_reduction=tr, b_per_output=b_per_output)
+    scaler = Scaler(
+        z_mean=jax.random.normal(ks[0], (d,)),
+        z_scale=1 + jax.random.uniform(ks[1], (d,)),
+        u_scale=1 + jax.random.uniform(ks[2], (q,)),
+        y_scale=1 + jax.random.uniform(ks[3], (m,)),
+    )
+    p = init_params(
+        jax.random.normal(ks[4], (R, d)),
+        0.6 + jax.random.uniform(ks[5], (R, d)),
+        0.3 * jax.random.uniform(ks[6], (R, d)),
+        0.5 * jax.random.normal(ks[7], (R, m, k)),
+        scaler,
+        membership_kind=kind,
+        degree=degree,
+        type_reduction=tr,
+        b_per_output=b_per_output,
+    )
     import dataclasses
+
     return dataclasses.replace(p, raw_b=jax.random.normal(ks[0], p.raw_b.shape))
 
 
@@ -42,6 +56,7 @@ def test_nie_tan_is_b_half():
     p = random_params(jax.random.key(3), b_per_output=False)
     z, u = sample_inputs(jax.random.key(4))
     import dataclasses
+
     p_half = dataclasses.replace(p, raw_b=jnp.zeros_like(p.raw_b))
     p_nt = dataclasses.replace(p, type_reduction="nie_tan")
     np.testing.assert_allclose(model.predict(p_nt, z, u), model.predict(p_half, z, u), rtol=1e-5, atol=1e-5)
@@ -82,8 +97,9 @@ def test_karnik_mendel_ties_and_batch_dims():
     y_l, y_r = karnik_mendel(jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(y))
     bf = np.array([brute_force_km(lo[i], hi[i], y[i]) for i in range(n)])
     np.testing.assert_allclose(np.c_[y_l, y_r], bf, rtol=1e-5, atol=1e-6)
-    b_l, b_r = karnik_mendel(jnp.asarray(lo).reshape(10, 20, R), jnp.asarray(hi).reshape(10, 20, R),
-                             jnp.asarray(y).reshape(10, 20, R))
+    b_l, b_r = karnik_mendel(
+        jnp.asarray(lo).reshape(10, 20, R), jnp.asarray(hi).reshape(10, 20, R), jnp.asarray(y).reshape(10, 20, R)
+    )
     assert b_l.shape == b_r.shape == (10, 20)
     np.testing.assert_array_equal(np.c_[b_l.ravel(), b_r.ravel()], np.c_[y_l, y_r])
     one = karnik_mendel(jnp.array([[0.3]]), jnp.array([[0.9]]), jnp.array([[1.5]]))
@@ -106,9 +122,11 @@ def test_karnik_mendel_many_rules_chunks_and_gradient(x64):
     np.testing.assert_allclose(np.stack(f32, 1), np.c_[it_l, it_r], rtol=1e-5, atol=1e-5)
 
     args = [jnp.asarray(a[:3]) for a in (lo, hi, y)]
+
     def f(lo, hi, y):
         a, b = karnik_mendel(lo, hi, y)
         return (a + 2 * b).sum()
+
     grads = jax.grad(f, argnums=(0, 1, 2))(*args)
     h = 1e-6
     for k, g in enumerate(grads):
@@ -126,7 +144,7 @@ def test_karnik_mendel_cpu_chunks_equal_one_loop_and_vmap():
     lo = rng.uniform(0.01, 1, (2, 1000, 20)).astype(np.float32)  # 24 padded rules: chunks of 682
     hi = lo + rng.uniform(0, 1, lo.shape).astype(np.float32)
     y = rng.normal(size=lo.shape).astype(np.float32)
-    whole = jax.jit(lambda *a: model._km_whole(*a, 1e-30))
+    whole = jax.jit(lambda *a: type_reduction._km_whole(*a, 1e-30))
     chunked = jax.jit(jax.vmap(karnik_mendel))(lo, hi, y)
     for k in range(2):
         np.testing.assert_array_equal(np.stack([c[k] for c in chunked]), np.stack(whole(lo[k], hi[k], y[k])))
@@ -172,6 +190,7 @@ def test_rule_outputs_both_orders_equal_the_regressor_form(x64, R, degree):
     """Monomials contracted first (P > 2 R m) or the P q regressors formed (P <= 2 R m): both are
     ``Theta @ (poly(z) ⊗ u)``, values and gradients."""
     from fuzzyjax.polynomial import consequent_features
+
     p = random_params(jax.random.key(19), R=R, degree=degree)
     z, u = sample_inputs(jax.random.key(20), n=5)
     direct = lambda q, z, u: jnp.einsum("rmk,k->rm", q.theta, consequent_features(z, u, degree))
@@ -207,13 +226,15 @@ def test_jit_vmap_grad_agree_with_plain():
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize("kind,tr", [("gauss_std", "b_weighted"), ("gauss", "b_weighted"),
-                                     ("gauss_mean", "b_weighted"), ("gauss_std", "km")])
+@pytest.mark.parametrize(
+    "kind,tr", [("gauss_std", "b_weighted"), ("gauss", "b_weighted"), ("gauss_mean", "b_weighted"), ("gauss_std", "km")]
+)
 @pytest.mark.parametrize("leaf", ["centres", "raw_sigma", "raw_uncertainty"])
 def test_grad_matches_finite_differences(x64, kind, tr, leaf):
     """Through the quadratic-form firing (gauss_std, gauss), the elementwise one (gauss_mean) and
     the sort-free KM (min/max over candidate switch points)."""
     import dataclasses
+
     p = random_params(jax.random.key(10), kind=kind, tr=tr)
     z, u = sample_inputs(jax.random.key(11), n=8)
     f = lambda c: jnp.sum(model.predict(dataclasses.replace(p, **{leaf: c}), z, u))
@@ -228,6 +249,7 @@ def test_grad_matches_finite_differences(x64, kind, tr, leaf):
 def _elementwise_log_firing(p, z_std):
     """The direct form: sum over dimensions of the elementwise log memberships, ``(N, R)`` each."""
     from fuzzyjax import membership
+
     sigma = membership.positive(p.raw_sigma)
     unc = membership.positive(p.raw_uncertainty) - membership.MIN_SPREAD
     lo, hi = membership.log_interval(p.membership, z_std[:, None, :], p.centres, sigma, unc)
@@ -264,13 +286,16 @@ def test_no_recompile_on_second_call():
     assert model._predict._cache_size() == before
 
 
-@pytest.mark.parametrize("z,u,match", [
-    (np.zeros((5, 2)), np.zeros((5, 2)), "z: expected shape"),
-    (np.zeros((5, 3)), np.zeros((4, 2)), "u: expected shape"),
-    (np.full((5, 3), np.nan), np.zeros((5, 2)), "z: contains NaN"),
-    (np.zeros((5, 3)), np.full((5, 2), np.inf), "u: contains NaN"),
-    (np.zeros((5, 3)), None, "u: the model expects"),
-])
+@pytest.mark.parametrize(
+    "z,u,match",
+    [
+        (np.zeros((5, 2)), np.zeros((5, 2)), "z: expected shape"),
+        (np.zeros((5, 3)), np.zeros((4, 2)), "u: expected shape"),
+        (np.full((5, 3), np.nan), np.zeros((5, 2)), "z: contains NaN"),
+        (np.zeros((5, 3)), np.full((5, 2), np.inf), "u: contains NaN"),
+        (np.zeros((5, 3)), None, "u: the model expects"),
+    ],
+)
 def test_predict_bad_input(z, u, match):
     p = random_params(jax.random.key(14))
     with pytest.raises(ValueError, match=match):

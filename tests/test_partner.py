@@ -6,11 +6,11 @@ import jax
 import numpy as np
 import pytest
 import rerun as rr
+from conftest import EXPERIMENT_LSTSQ
 
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig
-from conftest import EXPERIMENT_LSTSQ
-from fuzzyjax.partner import (
-    PartnerConfig,
+from fuzzyjax.partner.config import PartnerConfig
+from fuzzyjax.partner.policy import (
     draw_setup,
     episode_runner,
     fit_partner,
@@ -18,15 +18,24 @@ from fuzzyjax.partner import (
     partner_controller,
     run_episodes,
 )
-from fuzzyjax.partner_protocol import run_partner
-from fuzzyjax.partner_report import HEADLINE, write_partner
+from fuzzyjax.partner.protocol import run_partner
+from fuzzyjax.partner.report import HEADLINE, write_partner
 from fuzzyjax.sim.peg_transfer import SceneConfig, make_rollout, make_scene
 
 TINY = PartnerConfig(
-    scene=SceneConfig(duration=24.0), demos_per_operator=6, holdout_fraction=0.17, episodes=2,
-    chunk_size=6, models=("it2pfmbl",), record_episodes=1,
-    fit=FitConfig(clustering=ClusteringConfig(n_rules=4), lstsq=EXPERIMENT_LSTSQ,
-                  finetune=FinetuneConfig(method="gradient", epochs=20, batch_size=512, steps_per_epoch=4, patience=5)))
+    scene=SceneConfig(duration=24.0),
+    demos_per_operator=6,
+    holdout_fraction=0.17,
+    episodes=2,
+    chunk_size=6,
+    models=("it2pfmbl",),
+    record_episodes=1,
+    fit=FitConfig(
+        clustering=ClusteringConfig(n_rules=4),
+        lstsq=EXPERIMENT_LSTSQ,
+        finetune=FinetuneConfig(method="gradient", epochs=20, batch_size=512, steps_per_epoch=4, patience=5),
+    ),
+)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +48,7 @@ def test_moving_average_matches_numpy():
     a = rng.normal(size=(2, 30, 3))
     got = moving_average(a, 5)
     # interior: plain 5-point mean; edges: mean over the samples that exist
-    np.testing.assert_allclose(got[:, 2:-2], np.stack([a[:, i - 2:i + 3].mean(1) for i in range(2, 28)], 1))
+    np.testing.assert_allclose(got[:, 2:-2], np.stack([a[:, i - 2 : i + 3].mean(1) for i in range(2, 28)], 1))
     np.testing.assert_allclose(got[:, 0], a[:, :3].mean(1))
 
 
@@ -69,8 +78,7 @@ def test_vectorised_closed_loop_equals_single_episode(tiny_run):
     scene = make_scene(TINY.scene)
     models = tiny_run["models"]["it2pfmbl"]
     episodes, left, _, keys = draw_setup(TINY, TINY.operators.c, jax.random.key(5), 2)
-    batched = run_episodes(episode_runner(scene, "partner", TINY), episodes, left, models, keys, 2,
-                           right_batched=False)
+    batched = run_episodes(episode_runner(scene, "partner", TINY), episodes, left, models, keys, 2, right_batched=False)
     single = jax.jit(make_rollout(scene, partner_controller(scene, TINY.max_speed)))
     one = jax.tree.map(lambda a: a[1], (episodes, left, keys))
     rec = single(one[0], one[1], models, one[2])

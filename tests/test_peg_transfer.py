@@ -7,26 +7,22 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fuzzyjax.config import from_dict
-from fuzzyjax.partner import (
-    PartnerConfig,
-    demonstrations,
-    draw_setup,
-    episode_runner,
-    run_episodes,
-)
-from fuzzyjax.sim.operators import StyleConfig
+from fuzzyjax.partner.config import PartnerConfig
+from fuzzyjax.partner.policy import demonstrations, draw_setup, episode_runner, run_episodes
+from fuzzyjax.schema import from_dict
 from fuzzyjax.sim.peg_transfer import (
     SceneConfig,
     grasp_update,
     make_scene,
-    mjx,
     task_outcome,
 )
+from fuzzyjax.sim.peg_transfer.operators import StyleConfig
+from fuzzyjax.sim.peg_transfer.scene import mjx
 
 SCENE = SceneConfig(duration=24.0)
-STEADY = StyleConfig(speed=0.05, curvature=0.0, hesitation_prob=0.0, tremor=0.0, reaction=0.2,
-                     grip_time=0.3, aim=0.0, spread=0.0)
+STEADY = StyleConfig(
+    speed=0.05, curvature=0.0, hesitation_prob=0.0, tremor=0.0, reaction=0.2, grip_time=0.3, aim=0.0, spread=0.0
+)
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +72,13 @@ def test_grasp_rule():
 
 
 def _config(**kw):
-    base = {"scene": SCENE, "demos_per_operator": 2, "episodes": 2, "chunk_size": 2,
-            "operators": dataclasses.replace(PartnerConfig().operators, a=STEADY, b=STEADY)}
+    base = {
+        "scene": SCENE,
+        "demos_per_operator": 2,
+        "episodes": 2,
+        "chunk_size": 2,
+        "operators": dataclasses.replace(PartnerConfig().operators, a=STEADY, b=STEADY),
+    }
     return PartnerConfig(**{**base, **kw})
 
 

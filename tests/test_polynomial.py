@@ -52,12 +52,15 @@ def test_dynamics_inputs_paper_layout():
     np.testing.assert_allclose(u[1], np.concatenate([(v[2] - v[1]) / dt, v[1], x[1], [1.0]]), rtol=1e-6)
 
 
-@pytest.mark.parametrize("bad,match", [
-    (dict(x=np.zeros((5, 2)), v=np.zeros((5, 3)), dt=0.1), "shapes differ"),
-    (dict(x=np.zeros(5), v=np.zeros(5), dt=0.1), "2-D"),
-    (dict(x=np.zeros((1, 2)), v=np.zeros((1, 2)), dt=0.1), "at least 2"),
-    (dict(x=np.zeros((5, 2)), v=np.zeros((5, 2)), dt=0.0), "dt"),
-])
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        (dict(x=np.zeros((5, 2)), v=np.zeros((5, 3)), dt=0.1), "shapes differ"),
+        (dict(x=np.zeros(5), v=np.zeros(5), dt=0.1), "2-D"),
+        (dict(x=np.zeros((1, 2)), v=np.zeros((1, 2)), dt=0.1), "at least 2"),
+        (dict(x=np.zeros((5, 2)), v=np.zeros((5, 2)), dt=0.0), "dt"),
+    ],
+)
 def test_dynamics_inputs_bad_input(bad, match):
     with pytest.raises(ValueError, match=match):
         poly.dynamics_inputs(**bad)

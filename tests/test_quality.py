@@ -95,9 +95,14 @@ def test_anfis_gets_the_inputs_its_grid_can_afford():
 
 
 def test_summary_names_the_winner_and_the_ratio():
-    rows = [quality.Row("A", "default", 0.10, 1.0, ""), quality.Row("A", "krr", 0.20, 1.0, ""),
-            quality.Row("A", "gbr", 0.40, 1.0, ""), quality.Row("A", "selected", 0.30, 1.0, ""),
-            quality.Row("B", "default", 0.30, 1.0, ""), quality.Row("B", "poly", 0.25, 1.0, "")]
+    rows = [
+        quality.Row("A", "default", 0.10, 1.0, ""),
+        quality.Row("A", "krr", 0.20, 1.0, ""),
+        quality.Row("A", "gbr", 0.40, 1.0, ""),
+        quality.Row("A", "selected", 0.30, 1.0, ""),
+        quality.Row("B", "default", 0.30, 1.0, ""),
+        quality.Row("B", "poly", 0.25, 1.0, ""),
+    ]
     (a, a2, b) = quality.summary(rows)  # every fuzzyjax row on its own, never the better of them
     assert a == ("A", "fuzzyjax default 0.1", "KernelRidge RBF 0.2", "yes", "0.500")
     assert a2 == ("A", "fuzzyjax selected 0.3", "KernelRidge RBF 0.2", "no", "1.500")
@@ -116,8 +121,9 @@ def test_tiny_run_writes_every_requested_row(tmp_path):
     models = ["default", "krr", "gbr", "poly"] + (["anfis"] if importlib.util.find_spec("anfis_toolbox") else [])
     out = tmp_path / "quality.md"
     # two problems (a time series with blocks, an iid 10-input set): each fuzzyjax fit compiles anew
-    rows = quality.main(["--size", "tiny", "--problems", "mackey_glass,friedman1", "--models", ",".join(models),
-                         "--out", str(out)])
+    rows = quality.main(
+        ["--size", "tiny", "--problems", "mackey_glass,friedman1", "--models", ",".join(models), "--out", str(out)]
+    )
     assert [(r.problem, r.model) for r in rows] == [(p, m) for p in ("Mackey–Glass", "Friedman #1") for m in models]
     assert all(math.isfinite(r.nrmse) and 0 < r.nrmse < 2 and r.fit_s > 0 for r in rows)
     text = out.read_text()

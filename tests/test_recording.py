@@ -5,7 +5,7 @@ from rerun.chunk import RrdReader
 
 import fuzzyjax
 from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig
-from fuzzyjax.recording import FORCE_SERIES, TrialRecord, trial_record, write_recording
+from fuzzyjax.force.recording import FORCE_SERIES, TrialRecord, trial_record, write_recording
 
 N_RULES = 4
 
@@ -15,16 +15,28 @@ def synthetic_trial(name, depth, n, seed):
     t = np.arange(n) * 0.002
     measured = rng.normal(size=(n, 3))
     predicted = measured + 0.1 * rng.normal(size=(n, 3))
-    return TrialRecord(name=name, depth=depth, t=t, measured=measured, predicted=predicted,
-                       lower=predicted - 0.2, upper=predicted + 0.3, position=rng.normal(size=(n, 3)),
-                       press_depth=rng.uniform(0, 0.01, n), firing=rng.dirichlet(np.ones(N_RULES), n))
+    return TrialRecord(
+        name=name,
+        depth=depth,
+        t=t,
+        measured=measured,
+        predicted=predicted,
+        lower=predicted - 0.2,
+        upper=predicted + 0.3,
+        position=rng.normal(size=(n, 3)),
+        press_depth=rng.uniform(0, 0.01, n),
+        firing=rng.dirichlet(np.ones(N_RULES), n),
+    )
 
 
 @pytest.fixture(scope="module")
 def trials():
     # unequal lengths, and a name that needs escaping in an entity path
-    return [synthetic_trial("trial 0", "shallow", 50, 0), synthetic_trial("t1", "shallow", 80, 1),
-            synthetic_trial("t2", "deep", 120, 2)]
+    return [
+        synthetic_trial("trial 0", "shallow", 50, 0),
+        synthetic_trial("t1", "shallow", 80, 1),
+        synthetic_trial("t2", "deep", 120, 2),
+    ]
 
 
 def base(trial):
@@ -62,8 +74,9 @@ def test_recording_holds_every_series_with_one_row_per_sample(trials, tmp_path):
 
     first = trials[0]
     np.testing.assert_array_equal(values[f"{base(first)}/force/y/measured"][:, 0], first.measured[:, 1])
-    np.testing.assert_allclose(values[f"{base(first)}/force/z/error"][:, 0],
-                               first.predicted[:, 2] - first.measured[:, 2])
+    np.testing.assert_allclose(
+        values[f"{base(first)}/force/z/error"][:, 0], first.predicted[:, 2] - first.measured[:, 2]
+    )
     np.testing.assert_array_equal(values[f"{base(first)}/position"], first.position)  # x, y, z per row
     np.testing.assert_array_equal(values["/training/loss/val"][:, 0], history[:23, 1])
 
@@ -78,9 +91,18 @@ def test_recording_opens_on_a_blueprint_with_a_tab_per_trial(trials, tmp_path):
         if "ViewBlueprint:display_name" in batch.schema.names:
             names += [n for row in batch.column("ViewBlueprint:display_name").to_pylist() for n in row]
     assert sorted(names) == sorted(
-        ["force x (band: IT2 interval)", "force y (band: IT2 interval)", "force z (band: IT2 interval)",
-         "error (predicted - measured)", "finger position", "press depth", "rule firing"] * 2
-        + ["training loss (timeline: epoch)"])
+        [
+            "force x (band: IT2 interval)",
+            "force y (band: IT2 interval)",
+            "force z (band: IT2 interval)",
+            "error (predicted - measured)",
+            "finger position",
+            "press depth",
+            "rule firing",
+        ]
+        * 2
+        + ["training loss (timeline: epoch)"]
+    )
 
 
 def test_bad_trials_are_rejected(trials, tmp_path):
@@ -101,8 +123,18 @@ def test_trial_record_from_a_model(tmp_path):
     config = FitConfig(clustering=ClusteringConfig(n_rules=3), finetune=FinetuneConfig(epochs=0))
     params = fuzzyjax.fit(z, y, config=config, key=0)
     t = np.arange(150) * 0.01
-    record = trial_record(params, z, None, y, name="t0", depth="mid", t=t, position=np.zeros((150, 3)),
-                          press_depth=np.zeros(150), axis_names=("x", "z"))
+    record = trial_record(
+        params,
+        z,
+        None,
+        y,
+        name="t0",
+        depth="mid",
+        t=t,
+        position=np.zeros((150, 3)),
+        press_depth=np.zeros(150),
+        axis_names=("x", "z"),
+    )
     assert record.firing.shape == (150, 3) and record.predicted.shape == (150, 2)
     np.testing.assert_allclose(record.firing.sum(1), 1.0, rtol=1e-5)
     # a b-weighted output is a firing-weighted mean inside the Karnik-Mendel interval

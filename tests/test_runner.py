@@ -1,4 +1,4 @@
-"""Training runs (fuzzyjax.runner): resume after an interrupt, evaluate, record, refusals."""
+"""Training runs (fuzzyjax.cli.runner): resume after an interrupt, evaluate, record, refusals."""
 
 from pathlib import Path
 
@@ -8,12 +8,13 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from fuzzyjax import runner
+import fuzzyjax
 from fuzzyjax.checkpoint import CheckpointError, latest_step, load_model
-from fuzzyjax.config import from_dict
-from fuzzyjax.data import Trials
-from fuzzyjax.recording import FORCE_SERIES
-from fuzzyjax.run_config import TrainConfig
+from fuzzyjax.cli import runner
+from fuzzyjax.cli.run_config import TrainConfig
+from fuzzyjax.force.recording import FORCE_SERIES
+from fuzzyjax.schema import from_dict
+from fuzzyjax.sim.pressing.trials import Trials
 
 EPOCHS, EVERY = 6, 2
 
@@ -31,17 +32,32 @@ def tiny_trials(n_per_level: int = 2, n_samples: int = 60, seed: int = 0) -> Tri
     pen = np.clip(-x[..., 2], 0, None)
     force = np.stack([0.2 * x[..., 0] * 100, 0.1 * x[..., 1] * 100, 8.0 * (pen / 0.003) ** 1.6], -1)
     force = force + 0.02 * rng.standard_normal(force.shape)
-    return Trials(x=x.astype(np.float32), v=v.astype(np.float32), force=force.astype(np.float32),
-                  depth_level=level, dt=0.01, contact_force=force.astype(np.float32), material={})
+    return Trials(
+        x=x.astype(np.float32),
+        v=v.astype(np.float32),
+        force=force.astype(np.float32),
+        depth_level=level,
+        dt=0.01,
+        contact_force=force.astype(np.float32),
+        material={},
+    )
 
 
 def tiny_config(data_path, output, **changes) -> TrainConfig:
     raw = {
         "data": {"path": str(data_path), "simulate": str(Path(__file__).parents[1] / "configs/pressing_small.yaml")},
         "split": {"fraction": 0.5, "seed": 0},
-        "fit": {"clustering": {"n_rules": 3, "fcm_m": 1.5},
-                # minibatches and a validation hold-out: the PRNG state must survive the resume
-                "finetune": {"method": "gradient", "epochs": EPOCHS, "batch_size": 64, "steps_per_epoch": 2, "patience": 100}},
+        "fit": {
+            "clustering": {"n_rules": 3, "fcm_m": 1.5},
+            # minibatches and a validation hold-out: the PRNG state must survive the resume
+            "finetune": {
+                "method": "gradient",
+                "epochs": EPOCHS,
+                "batch_size": 64,
+                "steps_per_epoch": 2,
+                "patience": 100,
+            },
+        },
         "checkpoint": {"every": EVERY, "keep": 2},
         "output": str(output),
         "record": {"trials": 4},
@@ -83,6 +99,18 @@ def test_resume_after_interrupt_gives_identical_parameters(data_path, finished, 
     assert_same_tree(resumed.params, finished.params)
     assert_same_tree(load_model(tmp_path / "run" / "model")[0], load_model(finished.run_dir / "model")[0])
     assert resumed.metrics == finished.metrics
+
+
+def test_train_seed_gives_the_model_of_fit_with_that_key(data_path, finished):
+    """``fuzzyjax train`` with seed s fine-tunes in checkpointed pieces; its model is
+    ``fuzzyjax.fit(key=s)`` on the same training trials."""
+    cfg = tiny_config(data_path, "unused")
+    split = runner.load_split(cfg)
+    flat = lambda a: a[split.train].reshape(-1, a.shape[-1])
+    with pytest.warns(UserWarning, match="too few training samples"):  # a tiny run: 3 rules of degree 1
+        params = fuzzyjax.fit(flat(split.z), flat(split.y), flat(split.u), config=cfg.fit, key=cfg.seed)
+    for a, b in zip(jax.tree_util.tree_leaves(params), jax.tree_util.tree_leaves(finished.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
 def test_run_folder_holds_config_checkpoints_model_and_metrics(finished):
@@ -133,7 +161,8 @@ def test_recording_holds_the_recorded_test_trials_and_the_loss(finished, data_pa
     n = trials.n_samples - 1
     expected = {"/training/loss/train": EPOCHS, "/training/loss/val": EPOCHS}
     for i in picked:
-        base = f"/trials/{('shallow', 'medium', 'deep')[trials.depth_level[i]]}/{rr.escape_entity_path_part(f'trial_{i:03d}')}"
+        level = ("shallow", "medium", "deep")[trials.depth_level[i]]
+        base = f"/trials/{level}/{rr.escape_entity_path_part(f'trial_{i:03d}')}"
         expected.update({f"{base}/force/{a}/{k}": n for a in "xyz" for k in FORCE_SERIES})
         expected.update({f"{base}/position": n, f"{base}/press_depth": n})
         expected.update({f"{base}/firing/rule_{r}": n for r in range(3)})

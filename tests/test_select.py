@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import fuzzyjax
-from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, SelectConfig
+from fuzzyjax import FinetuneConfig, FitConfig, LstsqConfig, SelectConfig
 from fuzzyjax.select import group_kfold, held_out_groups
 
 
@@ -50,8 +50,10 @@ def test_selection_never_reads_a_held_out_group():
     cfg = FitConfig(select=sel, finetune=FinetuneConfig(epochs=10, val_fraction=0.25))
     poisoned = y.copy()
     poisoned[groups == 5] += 100.0
-    runs = [fuzzyjax.fit(z, target, config=cfg, groups=groups, key=0, return_info=True)[1].selection
-            for target in (y, poisoned)]
+    runs = [
+        fuzzyjax.fit(z, target, config=cfg, groups=groups, key=0, return_info=True)[1].selection
+        for target in (y, poisoned)
+    ]
     np.testing.assert_array_equal(runs[0].folds, runs[1].folds)
     own = runs[0].folds == runs[0].folds[groups == 5][0]
     np.testing.assert_array_equal(runs[0].out_of_fold[:, own], runs[1].out_of_fold[:, own])
@@ -84,8 +86,10 @@ def test_candidate_epochs_are_read_off_fits_that_a_separate_fit_reproduces():
     from fuzzyjax.select import _fold_predictions, _structure_config
 
     z, y, groups = _two_regimes(n_groups=8, per=10)
-    base = FitConfig(select=SelectConfig(folds=2, n_rules=(2,), ridges=(1e-6, 1e-2), epochs=(0, 4, 12)),
-                     finetune=FinetuneConfig(epochs=12))
+    base = FitConfig(
+        select=SelectConfig(folds=2, n_rules=(2,), ridges=(1e-6, 1e-2), epochs=(0, 4, 12)),
+        finetune=FinetuneConfig(epochs=12),
+    )
     s = {"membership": "gauss_std", "degree": 1, "n_rules": 2}
     z32, y32 = jnp.asarray(z, jnp.float32), jnp.asarray(y[:, None], jnp.float32)
     u = jnp.ones((len(z), 1), jnp.float32)
@@ -97,8 +101,17 @@ def test_candidate_epochs_are_read_off_fits_that_a_separate_fit_reproduces():
     for e_i, e in enumerate((0, 4, 12)):
         for f in range(2):
             for j in range(2):
-                params, _ = fit_rules(z32, y32, u, tw[f], jnp.zeros(len(z)), centres0, keys[f],
-                                      _structure_config(base, s, e), penalty=Penalty(ridge[j], dp[j]))
+                params, _ = fit_rules(
+                    z32,
+                    y32,
+                    u,
+                    tw[f],
+                    jnp.zeros(len(z)),
+                    centres0,
+                    keys[f],
+                    _structure_config(base, s, e),
+                    penalty=Penalty(ridge[j], dp[j]),
+                )
                 np.testing.assert_allclose(staged[e_i, f, j], fuzzyjax.predict(params, z), rtol=1e-5, atol=1e-5)
     assert not np.allclose(staged[0], staged[2], atol=1e-3)  # training moved the fits
     _, info = fuzzyjax.fit(z, y, config=base, groups=groups, key=0, return_info=True)
@@ -119,11 +132,14 @@ def test_selection_recovers_the_ridge_where_overfitting_matters():
     assert info.selection.chosen["ridge"] == 1.0
 
 
-@pytest.mark.parametrize("groups, folds, message", [
-    (np.arange(10), 5, r"groups: must have shape \(480,\)"),
-    (np.zeros(480), 5, "at least 2 groups"),
-    (np.arange(480) // 160, 5, "select.folds: 5 folds need at least as many groups, got 3"),
-])
+@pytest.mark.parametrize(
+    "groups, folds, message",
+    [
+        (np.arange(10), 5, r"groups: must have shape \(480,\)"),
+        (np.zeros(480), 5, "at least 2 groups"),
+        (np.arange(480) // 160, 5, "select.folds: 5 folds need at least as many groups, got 3"),
+    ],
+)
 def test_selection_input_errors(groups, folds, message):
     z, y, _ = _two_regimes()
     cfg = FitConfig(select=SelectConfig(folds=folds, degrees=(1,), n_rules=(2,)), finetune=FinetuneConfig(epochs=0))

@@ -13,7 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fuzzyjax.config import CompareConfig, FewshotConfig, from_dict
+from fuzzyjax.force.config import CompareConfig, FewshotConfig
+from fuzzyjax.schema import from_dict
 from fuzzyjax.sweep import evaluate, fit_many, point_mesh, predict_many
 
 # float32 reassociation only: a device's block is vmapped in other batch widths than the
@@ -22,9 +23,9 @@ RTOL, ATOL = 1e-4, 1e-5
 
 TINY = """
 import numpy as np, jax, jax.numpy as jnp
-from fuzzyjax.baselines import model_spec
+from fuzzyjax.force.models import model_spec
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig
-from fuzzyjax.data import stratified_split
+from fuzzyjax.force.data import stratified_split
 from fuzzyjax.polynomial import dynamics_inputs
 
 def tiny(n_points, name="it2pfmbl"):
@@ -39,11 +40,14 @@ def tiny(n_points, name="it2pfmbl"):
     grid = [(f, s) for f in (0.34, 0.5) for s in range(2)][:n_points]
     masks = np.stack([stratified_split(levels, f, s) for f, s in grid])
     keys = jax.random.split(jax.random.key(0), n_points)
-    cfg = FitConfig(clustering=ClusteringConfig(n_rules=2, fcm_m=1.5), lstsq=LstsqConfig(mode="local", ridge=1e-3, huber_delta=1.345),
+    cfg = FitConfig(
+        clustering=ClusteringConfig(n_rules=2, fcm_m=1.5),
+        lstsq=LstsqConfig(mode="local", ridge=1e-3, huber_delta=1.345),
                     finetune=FinetuneConfig(method="gradient", epochs=5, batch_size=64, steps_per_epoch=2))
-    return model_spec(name, cfg), z, u, y, levels, masks, keys
+    spec = model_spec(name, cfg)
+    return spec.config, z, spec.signal_of(u), y, levels, masks, keys
 """
-exec(TINY)  # the same tiny data set here and in the subprocess  # noqa: S102
+exec(TINY)  # the same tiny data set here and in the subprocess
 
 
 def assert_same(a: dict, b: dict) -> None:
@@ -131,7 +135,8 @@ def test_four_host_devices_equal_one(tmp_path):
         print("ok", jax.device_count())
     """)
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
-    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path, check=False)
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path, check=False
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip().endswith("ok 4")

@@ -9,11 +9,13 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pressing_probes
 import pytest
 
 from fuzzyjax import cli
-from fuzzyjax.data import Trials
-from fuzzyjax.sim import PressingConfig, load_pressing_config, pressing, simulate
+from fuzzyjax.schema import load_config
+from fuzzyjax.sim import PressingConfig, pressing, simulate
+from fuzzyjax.sim.pressing.trials import Trials
 
 SMALL = Path(__file__).parents[1] / "configs" / "pressing_small.yaml"
 PAPER = Path(__file__).parents[1] / "configs" / "pressing.yaml"
@@ -23,7 +25,7 @@ HOLD = slice(88, 112)  # samples in the middle of a 0.8 s press / 0.8 s lift pro
 
 @pytest.fixture(scope="module")
 def config() -> PressingConfig:
-    c = load_pressing_config(SMALL)
+    c = load_config(PressingConfig, SMALL)
     assert c.n_trials == BATCH and c.physics.chunk_size == BATCH
     return c
 
@@ -35,7 +37,7 @@ def sim(config):
 
 @pytest.fixture(scope="module")
 def dataset(config, sim) -> Trials:
-    return simulate(config, 7, simulator=sim, progress=False)
+    return simulate(config, 7, simulator=sim)
 
 
 def probe(sim, points, depths, damping=None, press=0.8, lift=0.8):
@@ -43,12 +45,12 @@ def probe(sim, points, depths, damping=None, press=0.8, lift=0.8):
     points, depths = np.broadcast_arrays(np.asarray(points, float), np.asarray(depths, float)[..., None])
     n = depths.shape[0]
     assert n <= BATCH
-    pad = lambda a: np.concatenate([a, np.repeat(a[-1:], BATCH - n, 0)])  # noqa: E731
-    traj = pressing.vertical_press(pad(points), pad(depths[:, 0]), press, lift)
-    mat = pressing.nominal_material(sim.config, (BATCH,))
+    pad = lambda a: np.concatenate([a, np.repeat(a[-1:], BATCH - n, 0)])
+    traj = pressing_probes.vertical_press(pad(points), pad(depths[:, 0]), press, lift)
+    mat = pressing_probes.nominal_material(sim.config, (BATCH,))
     if damping is not None:
         mat = mat._replace(damping=jnp.full((BATCH,), damping, jnp.float32))
-    out = pressing.run_batched(sim, traj, mat, progress=False)
+    out = pressing.run_batched(sim, traj, mat)
     return jax.tree.map(lambda a: a[:n], out)
 
 
@@ -179,8 +181,9 @@ def test_vmapped_equals_single_trial(sim, config):
         np.testing.assert_allclose(batched.v[i], one.v, atol=1e-4)
         for name in ("ft", "contact"):
             peak = np.abs(getattr(one, name)).max()
-            np.testing.assert_allclose(getattr(batched, name)[i], getattr(one, name), atol=0.01 + 1e-3 * peak,
-                                       err_msg=name)
+            np.testing.assert_allclose(
+                getattr(batched, name)[i], getattr(one, name), atol=0.01 + 1e-3 * peak, err_msg=name
+            )
 
 
 def test_mjx_matches_c_mujoco(sim, config):
@@ -188,30 +191,31 @@ def test_mjx_matches_c_mujoco(sim, config):
     traj, mat = pressing.sample_trials(config, jax.random.key(11))
     mjx_out = sim.batched(traj, mat)
     for i in (0, 6, 11):  # one trial per depth level
-        ref = pressing.rollout_c(sim, *jax.tree.map(lambda a: a[i], (traj, mat)))
+        ref = pressing_probes.rollout_c(sim, *jax.tree.map(lambda a: a[i], (traj, mat)))
         np.testing.assert_allclose(mjx_out.x[i], ref.x, atol=1e-6)
         np.testing.assert_allclose(mjx_out.v[i], ref.v, atol=1e-4)
         for name in ("ft", "contact"):
             peak = np.abs(getattr(ref, name)).max()
-            np.testing.assert_allclose(getattr(mjx_out, name)[i], getattr(ref, name), atol=0.02 + 2e-3 * peak,
-                                       err_msg=name)
+            np.testing.assert_allclose(
+                getattr(mjx_out, name)[i], getattr(ref, name), atol=0.02 + 2e-3 * peak, err_msg=name
+            )
         assert np.abs(ref.contact[:, 2]).max() > 1.0  # the comparison covers real contact
 
 
 def test_deterministic_from_seed(dataset, config, sim):
-    again = simulate(config, 7, simulator=sim, progress=False)
+    again = simulate(config, 7, simulator=sim)
     for name in ("x", "v", "force", "contact_force"):
         np.testing.assert_array_equal(getattr(again, name), getattr(dataset, name))
-    other = simulate(config, 8, simulator=sim, progress=False)
+    other = simulate(config, 8, simulator=sim)
     assert not np.allclose(other.x, dataset.x)
 
 
 def test_chunking_gives_same_trials(dataset, config, sim):
     traj, mat = pressing.sample_trials(config, jax.random.split(jax.random.key(7))[0])
-    whole = pressing.run_batched(sim, traj, mat, progress=False)
+    whole = pressing.run_batched(sim, traj, mat)
     np.testing.assert_array_equal(whole.x, dataset.x)
     # A trial's parameters depend only on its index, not on the batch it is drawn with.
-    bigger = load_pressing_config({**config.to_dict(), "trials": {"per_level": 6, "duration": 2.0}})
+    bigger = load_config(PressingConfig, {**config.to_dict(), "trials": {"per_level": 6, "duration": 2.0}})
     t2, _ = pressing.sample_trials(bigger, jax.random.key(0))
     t1, _ = pressing.sample_trials(config, jax.random.key(0))
     np.testing.assert_array_equal(t1.start[:4], t2.start[:4])
@@ -239,7 +243,7 @@ def test_sensor_model(dataset, config):
         ({"pressing": {"depths": [0.002, 0.004, 0.015]}}, "pressing.depths"),
         ({"physics": {"dt": 0.005}}, "physics.dt"),
         ({"material": {"damping": -1}}, "material.damping"),
-        ({"material": {"dampingg": 1}}, "material.dampingg"),
+        ({"material": {"dampingg": 1}}, r"material: unknown key\(s\) \['dampingg'\]"),
         ({"robot": {"kp_z": "stiff"}}, "robot.kp_z"),
         ({"trials": {"per_level": 2.5}}, "trials.per_level"),
         ({"physics": {"sample_dt": 0.0015}}, "physics.sample_dt"),
@@ -248,16 +252,16 @@ def test_sensor_model(dataset, config):
 )
 def test_bad_config_refused(override, key):
     with pytest.raises(ValueError, match=f"^{key}"):
-        load_pressing_config(override)
+        load_config(PressingConfig, override)
 
 
 def test_bad_config_message_and_block_thickness():
     with pytest.raises(ValueError, match=r"^material\.damping: must be >= 0, got -1$"):
-        load_pressing_config({"material": {"damping": -1}})
+        load_config(PressingConfig, {"material": {"damping": -1}})
     with pytest.raises(ValueError, match="block thickness"):
-        load_pressing_config({"block": {"thickness": 0.008}})
-    assert load_pressing_config(PAPER).n_trials == 150
-    assert load_pressing_config(PAPER) == PressingConfig()  # the YAML spells out the defaults
+        load_config(PressingConfig, {"block": {"thickness": 0.008}})
+    assert load_config(PressingConfig, PAPER).n_trials == 150
+    assert load_config(PressingConfig, PAPER) == PressingConfig()  # the YAML spells out the defaults
 
 
 def test_cli_simulate(tmp_path, dataset, capsys):

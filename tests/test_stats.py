@@ -9,12 +9,12 @@ import warnings
 import numpy as np
 import pytest
 
-from fuzzyjax import report
+from fuzzyjax.force import report
 from fuzzyjax.stats import paired_difference
 
 # t quantiles from printed tables (independent of scipy)
-T_0975_9 = 2.262157   # 95 % two-sided, 9 degrees of freedom
-T_095_7 = 1.894579    # 90 % two-sided, 7 degrees of freedom
+T_0975_9 = 2.262157  # 95 % two-sided, 9 degrees of freedom
+T_095_7 = 1.894579  # 90 % two-sided, 7 degrees of freedom
 
 
 def exact_signed_rank_p(d) -> float:
@@ -59,12 +59,15 @@ def test_ci_at_another_confidence_level():
     assert wide["ci_low"] < res["ci_low"] < res["mean_diff"] < res["ci_high"] < wide["ci_high"]
 
 
-@pytest.mark.parametrize("d", [
-    [0.3, -1.2, 0.8, 2.1, -0.4, 1.7, 0.9, 1.1],       # T+ = 30 of 36
-    [-0.1, -0.2, -0.3, -0.4, -0.5, -0.6, -0.7, -0.8],  # all negative: the extreme, p = 2 / 256
-    [0.5, -0.6, 0.7, -0.8, 0.1, -0.2, 0.3, -0.4],      # balanced: p near 1
-    [1.0, 2.0, 3.0, -4.0, 5.0, -6.0, 7.0, 8.0],
-])
+@pytest.mark.parametrize(
+    "d",
+    [
+        [0.3, -1.2, 0.8, 2.1, -0.4, 1.7, 0.9, 1.1],  # T+ = 30 of 36
+        [-0.1, -0.2, -0.3, -0.4, -0.5, -0.6, -0.7, -0.8],  # all negative: the extreme, p = 2 / 256
+        [0.5, -0.6, 0.7, -0.8, 0.1, -0.2, 0.3, -0.4],  # balanced: p near 1
+        [1.0, 2.0, 3.0, -4.0, 5.0, -6.0, 7.0, 8.0],
+    ],
+)
 def test_wilcoxon_p_matches_exact_enumeration(d):
     d = np.array(d)
     b = np.full(8, 3.0)
@@ -117,14 +120,17 @@ def test_single_seed_gives_nan_ci_and_p_without_warnings():
     assert res["wins"] == 1.0
 
 
-@pytest.mark.parametrize("a, b, match", [
-    ([1.0, 2.0, 3.0], [1.0, 2.0], r"^b: shape \(2,\) does not match a's \(3,\)"),
-    ([], [], r"^a: empty"),
-    ([1.0], [], r"^b: empty"),
-    ([1.0, np.nan], [1.0, 2.0], r"^a: non-finite scores at seed indices \[1\]"),
-    ([1.0, 2.0], [np.inf, 2.0], r"^b: non-finite scores at seed indices \[0\]"),
-    ([[1.0, 2.0]], [[1.0, 2.0]], r"^a: expected a 1-D array"),
-])
+@pytest.mark.parametrize(
+    "a, b, match",
+    [
+        ([1.0, 2.0, 3.0], [1.0, 2.0], r"^b: shape \(2,\) does not match a's \(3,\)"),
+        ([], [], r"^a: empty"),
+        ([1.0], [], r"^b: empty"),
+        ([1.0, np.nan], [1.0, 2.0], r"^a: non-finite scores at seed indices \[1\]"),
+        ([1.0, 2.0], [np.inf, 2.0], r"^b: non-finite scores at seed indices \[0\]"),
+        ([[1.0, 2.0]], [[1.0, 2.0]], r"^a: expected a 1-D array"),
+    ],
+)
 def test_bad_inputs_name_the_argument(a, b, match):
     with pytest.raises(ValueError, match=match):
         paired_difference(a, b)
@@ -153,8 +159,10 @@ def _metrics(rng, offset):
 @pytest.fixture
 def compare_results():
     rng = np.random.default_rng(1)
-    return {name: {"clean": _metrics(rng, off), "robust": _metrics(rng, off + 1.0)}
-            for name, off in (("ts", 1.0), ("pfmb", 0.2), ("it2pfmbl", 0.0))}
+    return {
+        name: {"clean": _metrics(rng, off), "robust": _metrics(rng, off + 1.0)}
+        for name, off in (("ts", 1.0), ("pfmb", 0.2), ("it2pfmbl", 0.0))
+    }
 
 
 def test_write_compare_paired_json_and_summary(compare_results, tmp_path):
@@ -175,8 +183,9 @@ def test_write_compare_paired_json_and_summary(compare_results, tmp_path):
                 r = by_depth[depth]
                 assert r["n"] == SEEDS
                 assert r["mean_diff"] == pytest.approx(d.mean(), rel=1e-9)
-                assert r["ci_high"] - r["ci_low"] == pytest.approx(2 * 2.364624 * d.std(ddof=1) / math.sqrt(SEEDS),
-                                                                   rel=1e-6)  # t_{0.975, 7}
+                assert r["ci_high"] - r["ci_low"] == pytest.approx(
+                    2 * 2.364624 * d.std(ddof=1) / math.sqrt(SEEDS), rel=1e-6
+                )  # t_{0.975, 7}
                 assert r["p"] == pytest.approx(exact_signed_rank_p(d), rel=1e-9)
                 assert r["wins"] == np.mean(a < b)
     # ts is 1.0 worse on every seed: IT2 wins everywhere, with the smallest exact p of n = 8
@@ -187,8 +196,10 @@ def test_write_compare_paired_json_and_summary(compare_results, tmp_path):
     assert "| it2pfmbl | all |" in md  # the summary table stays
     r = pair["baselines"]["pfmb"]["robust"]["medium"]
     p = f"{r['p']:.3f}" if r["p"] >= 1e-3 else f"{r['p']:.1e}"
-    line = (f"| pfmb | robust | medium | {r['mean_diff']:.2f} | [{r['ci_low']:.2f}, {r['ci_high']:.2f}] | {p} | "
-            f"{round(r['wins'] * SEEDS)}/{SEEDS} |")
+    line = (
+        f"| pfmb | robust | medium | {r['mean_diff']:.2f} | [{r['ci_low']:.2f}, {r['ci_high']:.2f}] | {p} | "
+        f"{round(r['wins'] * SEEDS)}/{SEEDS} |"
+    )
     assert line in md.splitlines()
     table = md.split("Wilcoxon signed-rank p")[1].splitlines()
     assert table[2] == "| baseline | condition | depth | difference | 95 % CI | Wilcoxon p | wins |"
@@ -226,8 +237,19 @@ def _fewshot_rows():
         for seed in range(SEEDS):
             for name, off in (("lkv", 5.0), ("it2pfmbl", 0.0), ("ts", 0.1)):
                 srmse = 4.0 + off + rng.normal(0, 0.5)
-                rows.append({"model": name, "fraction": fraction, "seed": seed, "n_train": 100, "rmse": srmse,
-                             "mae": srmse, "srmse": srmse, "smae": srmse, "nrmse": srmse / 10})
+                rows.append(
+                    {
+                        "model": name,
+                        "fraction": fraction,
+                        "seed": seed,
+                        "n_train": 100,
+                        "rmse": srmse,
+                        "mae": srmse,
+                        "srmse": srmse,
+                        "smae": srmse,
+                        "nrmse": srmse / 10,
+                    }
+                )
     return rows
 
 
@@ -240,11 +262,16 @@ def test_write_fewshot_paired_csv_and_md(tmp_path):
         got = list(csv.DictReader(f))
     assert list(got[0]) == list(report.PAIRED_COLUMNS)
     assert sorted((g["fraction"], g["baseline"]) for g in got) == [
-        ("0.05", "lkv"), ("0.05", "ts"), ("0.1", "lkv"), ("0.1", "ts")]
+        ("0.05", "lkv"),
+        ("0.05", "ts"),
+        ("0.1", "lkv"),
+        ("0.1", "ts"),
+    ]
     assert [g["fraction"] for g in got] == ["0.05", "0.05", "0.1", "0.1"]
     for g in got:
-        by_seed = lambda m: {r["seed"]: r["srmse"] for r in rows  # noqa: E731
-                             if r["model"] == m and r["fraction"] == float(g["fraction"])}
+        by_seed = lambda m: {
+            r["seed"]: r["srmse"] for r in rows if r["model"] == m and r["fraction"] == float(g["fraction"])
+        }
         mine, other = by_seed("it2pfmbl"), by_seed(g["baseline"])
         a = np.array([mine[s] for s in range(SEEDS)])
         b = np.array([other[s] for s in range(SEEDS)])
@@ -265,9 +292,11 @@ def test_write_fewshot_paired_csv_and_md(tmp_path):
     assert md[2].startswith("| fraction | baseline | n | SRMSE it2pfmbl | SRMSE baseline | difference | 95 % CI |")
     g = next(g for g in got if g["fraction"] == "0.05" and g["baseline"] == "ts")
     p = float(g["p"])
-    assert (f"| 0.05 | ts | 8 | {float(g['mean_a']):.2f} | {float(g['mean_b']):.2f} | {float(g['mean_diff']):.2f} | "
-            f"[{float(g['ci_low']):.2f}, {float(g['ci_high']):.2f}] | {p:.3f} | "
-            f"{round(float(g['wins']) * SEEDS)}/{SEEDS} |") in md
+    assert (
+        f"| 0.05 | ts | 8 | {float(g['mean_a']):.2f} | {float(g['mean_b']):.2f} | {float(g['mean_diff']):.2f} | "
+        f"[{float(g['ci_low']):.2f}, {float(g['ci_high']):.2f}] | {p:.3f} | "
+        f"{round(float(g['wins']) * SEEDS)}/{SEEDS} |"
+    ) in md
     assert len(md) == 4 + 4
 
 

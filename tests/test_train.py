@@ -1,4 +1,3 @@
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -56,8 +55,10 @@ def test_frozen_groups_do_not_move(problem):
     cfg = FinetuneConfig(method="gradient", epochs=20, freeze=("centres", "spreads"), patience=1000)
     state = finetune(params, batch, jax.random.key(0), cfg)
     p = state.params
-    leaves_equal((p.centres, p.raw_sigma, p.raw_uncertainty, p.scaler), (params.centres, params.raw_sigma,
-                                                                        params.raw_uncertainty, params.scaler))
+    leaves_equal(
+        (p.centres, p.raw_sigma, p.raw_uncertainty, p.scaler),
+        (params.centres, params.raw_sigma, params.raw_uncertainty, params.scaler),
+    )
     assert not np.allclose(p.theta, params.theta)
     assert not np.allclose(p.raw_b, params.raw_b)
 

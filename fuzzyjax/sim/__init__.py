@@ -1,6 +1,5 @@
-"""MuJoCo MJX simulators that generate the training data."""
+"""MuJoCo MJX simulators that generate the experiments' data: ``pressing`` and ``peg_transfer``."""
 
-from fuzzyjax.sim.config import PressingConfig, load_pressing_config
-from fuzzyjax.sim.pressing import simulate
+from fuzzyjax.sim.pressing import PressingConfig, Trials, simulate
 
-__all__ = ["PressingConfig", "load_pressing_config", "simulate"]
+__all__ = ["PressingConfig", "Trials", "simulate"]

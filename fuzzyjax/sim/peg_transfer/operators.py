@@ -25,6 +25,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from fuzzyjax.schema import Config, ConfigError
+
 MOVE, GRIP, WAIT = 0, 1, 2
 SLOW_RADIUS = 0.012  # a reach slows down within this distance of its target [m]
 ARRIVED = 0.0015  # a reach ends this close to its target [m]
@@ -32,7 +34,7 @@ LAG = 0.15  # neuromuscular time constant of the velocity [s]
 
 
 @dataclasses.dataclass(frozen=True)
-class StyleConfig:
+class StyleConfig(Config):
     """An operator's nominal style; each episode scales every entry by ``exp(spread·N(0,1))``."""
 
     speed: float = 0.06  # mean reach speed [m/s]
@@ -46,18 +48,18 @@ class StyleConfig:
     aim: float = 1e-3  # aiming error of a reach, std per axis [m]
     spread: float = 0.15  # per-episode log-normal spread of all the above
 
-    def validate(self, path: str = "style") -> None:
+    def validate(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.name != "curvature" and not value >= 0:
-                raise ValueError(f"{path}.{f.name}: must be >= 0, got {value}")
+                raise ConfigError(f.name, f"must be >= 0, got {value}")
         if not -1 <= self.curvature <= 1:
-            raise ValueError(f"{path}.curvature: must be in [-1, 1] (a fraction of 90°), got {self.curvature}")
+            raise ConfigError("curvature", f"must be in [-1, 1] (a fraction of 90°), got {self.curvature}")
         for name in ("speed", "grip_time", "tremor_freq"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{path}.{name}: must be > 0, got {getattr(self, name)}")
+                raise ConfigError(name, f"must be > 0, got {getattr(self, name)}")
         if self.hesitation_prob > 1:
-            raise ValueError(f"{path}.hesitation_prob: must be <= 1, got {self.hesitation_prob}")
+            raise ConfigError("hesitation_prob", f"must be <= 1, got {self.hesitation_prob}")
 
 
 class Style(NamedTuple):
@@ -119,13 +121,14 @@ class HandState(NamedTuple):
 
 def min_jerk(tau):
     """Minimum-jerk profile ``s(τ) = 10τ³ - 15τ⁴ + 6τ⁵`` on ``τ ∈ [0, 1]``."""
-    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
 
 
 def _new_phase(style: Style, key: jax.Array):
     k1, k2, k3 = jax.random.split(key, 3)
-    pause = jnp.where(jax.random.uniform(k1) < style.hesitation_prob,
-                      style.hesitation_max * jax.random.uniform(k2), 0.0)
+    pause = jnp.where(
+        jax.random.uniform(k1) < style.hesitation_prob, style.hesitation_max * jax.random.uniform(k2), 0.0
+    )
     return pause, style.aim * jax.random.normal(k3, (3,))
 
 
@@ -135,18 +138,25 @@ def init_hand(position, theta, style: Style, key: jax.Array) -> HandState:
     pause, aim = _new_phase(style, k_phase)
     position = jnp.asarray(position, jnp.float32)
     theta = jnp.asarray(theta, jnp.float32)
-    return HandState(phase=jnp.int32(0), t_phase=jnp.float32(0.0), p0=position, theta0=theta,
-                     command=jnp.concatenate([position, theta[None]]), velocity=jnp.zeros(3),
-                     pause=pause,
-                     timer=jnp.float32(0.0), aim=aim,
-                     tremor_phase=jax.random.uniform(k_tremor, (3, 2), maxval=2 * jnp.pi), key=key)
+    return HandState(
+        phase=jnp.int32(0),
+        t_phase=jnp.float32(0.0),
+        p0=position,
+        theta0=theta,
+        command=jnp.concatenate([position, theta[None]]),
+        velocity=jnp.zeros(3),
+        pause=pause,
+        timer=jnp.float32(0.0),
+        aim=aim,
+        tremor_phase=jax.random.uniform(k_tremor, (3, 2), maxval=2 * jnp.pi),
+        key=key,
+    )
 
 
 def _turn(direction, angle):
     """``direction (3,)`` turned by ``angle`` about the vertical axis."""
     c, s = jnp.cos(angle), jnp.sin(angle)
-    return jnp.stack([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1],
-                      direction[2]])
+    return jnp.stack([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1], direction[2]])
 
 
 def _branch(phase: Phase, state: HandState, obs: Obs, style: Style, dt: float):
@@ -183,15 +193,19 @@ def step_hand(script: tuple[Phase, ...], state: HandState, obs: Obs, style: Styl
     state = HandState(
         phase=jnp.where(advance, state.phase + 1, state.phase),
         t_phase=jnp.where(advance, 0.0, state.t_phase + dt),
-        p0=jnp.where(advance, p, state.p0), theta0=jnp.where(advance, theta, state.theta0),
-        command=jnp.concatenate([p, theta[None]]), velocity=v,
+        p0=jnp.where(advance, p, state.p0),
+        theta0=jnp.where(advance, theta, state.theta0),
+        command=jnp.concatenate([p, theta[None]]),
+        velocity=v,
         pause=jnp.where(advance, pause, state.pause),
-        timer=jnp.where(advance, 0.0, timer), aim=jnp.where(advance, aim, state.aim),
-        tremor_phase=state.tremor_phase, key=key)
+        timer=jnp.where(advance, 0.0, timer),
+        aim=jnp.where(advance, aim, state.aim),
+        tremor_phase=state.tremor_phase,
+        key=key,
+    )
     w = 2 * jnp.pi * style.tremor_freq * obs.t
     # two incommensurate components: physiological tremor is narrow-band, not a pure tone
-    tremor = style.tremor * (jnp.sin(w + state.tremor_phase[:, 0])
-                             + 0.5 * jnp.sin(1.7 * w + state.tremor_phase[:, 1]))
+    tremor = style.tremor * (jnp.sin(w + state.tremor_phase[:, 0]) + 0.5 * jnp.sin(1.7 * w + state.tremor_phase[:, 1]))
     return jnp.concatenate([p + tremor, theta[None]]), state
 
 

@@ -3,12 +3,14 @@ compilation), each chunk split over the local devices."""
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from collections.abc import Callable
 
 import jax
 import numpy as np
+
+logger = logging.getLogger(__name__)
 
 
 def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
@@ -24,11 +26,10 @@ def batch_sharding(size: int) -> jax.sharding.NamedSharding | None:
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
-def run_in_chunks(fn: Callable, batched: tuple, chunk_size: int, *, label: str, unit: str,
-                  progress: bool = True):
+def run_in_chunks(fn: Callable, batched: tuple, chunk_size: int, *, label: str, unit: str):
     """``fn(*batched)`` over the leading axis of every leaf of ``batched``, in chunks of
     ``chunk_size`` (the last one padded with copies of the final item, so every call has the same
-    shape), each chunk sharded by :func:`batch_sharding`; a progress line per chunk on stderr.
+    shape), each chunk sharded by :func:`batch_sharding`; a progress line per chunk at log level INFO.
     Returns ``fn``'s output pytree as NumPy arrays concatenated over all items."""
     n = jax.tree.leaves(batched)[0].shape[0]
     size = min(chunk_size, n)
@@ -41,7 +42,13 @@ def run_in_chunks(fn: Callable, batched: tuple, chunk_size: int, *, label: str, 
         if sharding is not None:
             chunk = jax.device_put(chunk, sharding)
         parts.append(jax.tree.map(lambda a, k=lo: np.asarray(a)[: n - k], fn(*chunk)))
-        if progress:
-            print(f"{label}: chunk {c + 1}/{-(-n // size)} ({min(size, n - lo)} {unit}) "
-                  f"{time.perf_counter() - tic:.1f} s", file=sys.stderr, flush=True)
+        logger.info(
+            "%s: chunk %d/%d (%d %s) %.1f s",
+            label,
+            c + 1,
+            -(-n // size),
+            min(size, n - lo),
+            unit,
+            time.perf_counter() - tic,
+        )
     return jax.tree.map(lambda *a: np.concatenate(a), *parts)

@@ -22,8 +22,9 @@ import subprocess
 import sys
 import uuid
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -31,7 +32,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .model import Params, normalized_firing_one, predict, predict_interval
+from fuzzyjax.model import Params, normalized_firing_one, predict, predict_interval
 
 FORCE_SERIES = ("measured", "predicted", "lower", "upper", "error")
 _STYLE = {  # (colour, width) per force series: the band in a light tint of the prediction
@@ -67,17 +68,38 @@ class TrialRecord(NamedTuple):
 _firing = jax.jit(jax.vmap(normalized_firing_one, in_axes=(None, 0)))
 
 
-def trial_record(params: Params, z, u, measured, *, name: str, depth: str, t, position, press_depth,
-                 axis_names: tuple[str, ...] = ("x", "y", "z")) -> TrialRecord:
+def trial_record(
+    params: Params,
+    z,
+    u,
+    measured,
+    *,
+    name: str,
+    depth: str,
+    t,
+    position,
+    press_depth,
+    axis_names: tuple[str, ...] = ("x", "y", "z"),
+) -> TrialRecord:
     """Predict one trial with ``params`` and pack it as a :class:`TrialRecord`.
 
     ``z: (T, d)`` premises, ``u: (T, q)`` signals (``None``: ``u = 1``), ``measured: (T, m)``.
     """
     lower, upper = predict_interval(params, z, u)
     firing = _firing(params, jnp.asarray(z, params.centres.dtype))
-    return TrialRecord(name, depth, np.asarray(t), np.asarray(measured), np.asarray(predict(params, z, u)),
-                       np.asarray(lower), np.asarray(upper), np.asarray(position), np.asarray(press_depth),
-                       np.asarray(firing), tuple(axis_names))
+    return TrialRecord(
+        name,
+        depth,
+        np.asarray(t),
+        np.asarray(measured),
+        np.asarray(predict(params, z, u)),
+        np.asarray(lower),
+        np.asarray(upper),
+        np.asarray(position),
+        np.asarray(press_depth),
+        np.asarray(firing),
+        tuple(axis_names),
+    )
 
 
 def _checked(trial: TrialRecord) -> TrialRecord:
@@ -87,14 +109,22 @@ def _checked(trial: TrialRecord) -> TrialRecord:
         raise ValueError(f"trial {trial.name!r}: t must have shape (T,), got {t.shape}")
     n, m = t.shape[0], len(trial.axis_names)
     firing = np.asarray(trial.firing, np.float64)
-    shapes = dict(measured=(n, m), predicted=(n, m), lower=(n, m), upper=(n, m), position=(n, 3),
-                  press_depth=(n,), firing=(n, firing.shape[-1] if firing.ndim == 2 else -1))
+    shapes = dict(
+        measured=(n, m),
+        predicted=(n, m),
+        lower=(n, m),
+        upper=(n, m),
+        position=(n, 3),
+        press_depth=(n,),
+        firing=(n, firing.shape[-1] if firing.ndim == 2 else -1),
+    )
     out = {}
     for field, shape in shapes.items():
         a = np.asarray(getattr(trial, field), np.float64)
         if a.shape != shape:
-            raise ValueError(f"trial {trial.name!r}: {field} must have shape {shape} "
-                             f"(T from t, m = len(axis_names)), got {a.shape}")
+            raise ValueError(
+                f"trial {trial.name!r}: {field} must have shape {shape} (T from t, m = len(axis_names)), got {a.shape}"
+            )
         out[field] = a
     return trial._replace(t=t, **out)
 
@@ -119,8 +149,13 @@ def _style(rec: rr.RecordingStream, path: str, names, colors=None, widths=None) 
 def _log_trial(rec: rr.RecordingStream, trial: TrialRecord) -> None:
     base = _trial_path(trial)
     time = rr.TimeColumn("time", duration=trial.t)
-    series = dict(measured=trial.measured, predicted=trial.predicted, lower=trial.lower, upper=trial.upper,
-                  error=trial.predicted - trial.measured)
+    series = dict(
+        measured=trial.measured,
+        predicted=trial.predicted,
+        lower=trial.lower,
+        upper=trial.upper,
+        error=trial.predicted - trial.measured,
+    )
     for j, axis in enumerate(trial.axis_names):
         for kind in FORCE_SERIES:
             path = f"{base}/force/{rr.escape_entity_path_part(axis)}/{kind}"
@@ -157,17 +192,25 @@ def _log_loss(rec: rr.RecordingStream, history: np.ndarray) -> None:
 def _trial_tab(trial: TrialRecord) -> rrb.Container:
     base = _trial_path(trial)
     axes = [rr.escape_entity_path_part(a) for a in trial.axis_names]
-    force = [rrb.TimeSeriesView(origin=f"{base}/force/{a}", name=f"force {a} (band: IT2 interval)",
-                                contents=[f"$origin/{kind}" for kind in FORCE_SERIES if kind != "error"])
-             for a in axes]
-    error = rrb.TimeSeriesView(origin=f"{base}/force", name="error (predicted - measured)",
-                               contents=[f"$origin/{a}/error" for a in axes])
+    force = [
+        rrb.TimeSeriesView(
+            origin=f"{base}/force/{a}",
+            name=f"force {a} (band: IT2 interval)",
+            contents=[f"$origin/{kind}" for kind in FORCE_SERIES if kind != "error"],
+        )
+        for a in axes
+    ]
+    error = rrb.TimeSeriesView(
+        origin=f"{base}/force", name="error (predicted - measured)", contents=[f"$origin/{a}/error" for a in axes]
+    )
     return rrb.Vertical(
         rrb.Horizontal(*force),
-        rrb.Horizontal(error,
-                       rrb.TimeSeriesView(origin=f"{base}/position", name="finger position"),
-                       rrb.TimeSeriesView(origin=f"{base}/press_depth", name="press depth"),
-                       rrb.TimeSeriesView(origin=f"{base}/firing", name="rule firing")),
+        rrb.Horizontal(
+            error,
+            rrb.TimeSeriesView(origin=f"{base}/position", name="finger position"),
+            rrb.TimeSeriesView(origin=f"{base}/press_depth", name="press depth"),
+            rrb.TimeSeriesView(origin=f"{base}/firing", name="rule firing"),
+        ),
         name=f"{trial.depth}/{trial.name}",
     )
 
@@ -185,12 +228,23 @@ def _open_viewer(path: Path) -> None:
     if importlib.util.find_spec("rerun_cli") is None:
         warnings.warn(f"the Rerun viewer is not installed; open {path} with `rerun {path}`", stacklevel=3)
         return
-    subprocess.Popen([sys.executable, "-m", "rerun_cli", str(path)], start_new_session=True,
-                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.Popen(
+        [sys.executable, "-m", "rerun_cli", str(path)],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
-def write_recording(path, trials: Sequence[TrialRecord], *, loss_history=None, application_id: str = "fuzzyjax",
-                    spawn: bool = False, blueprint_trials: int = 12) -> Path:
+def write_recording(
+    path,
+    trials: Sequence[TrialRecord],
+    *,
+    loss_history=None,
+    application_id: str = "fuzzyjax",
+    spawn: bool = False,
+    blueprint_trials: int = 12,
+) -> Path:
     """Write one ``.rrd`` with every trial (see the module docstring) and the loss curve.
 
     ``loss_history: (epochs, 2)`` train / val loss (``TrainState.history``; NaN rows skipped).

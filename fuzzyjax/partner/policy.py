@@ -27,7 +27,6 @@ the predicted opening crosses the midpoint (a binary gripper decision from ``h_g
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -35,12 +34,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .baselines import model_spec
-from .config import FitConfig
-from .fit import fit
-from .model import Params, predict_one
-from .sim.operators import Obs, StyleConfig, draw_style
-from .sim.peg_transfer import (
+from fuzzyjax.config import FitConfig
+from fuzzyjax.families import family_config
+from fuzzyjax.fit import fit
+from fuzzyjax.model import Params, predict_one
+from fuzzyjax.partner.config import PartnerConfig
+from fuzzyjax.sim.batching import run_in_chunks
+from fuzzyjax.sim.peg_transfer import (
     Controller,
     Episode,
     Record,
@@ -51,69 +51,11 @@ from .sim.peg_transfer import (
     make_scene,
     scripted_right,
 )
-from .sim.sharding import run_in_chunks
+from fuzzyjax.sim.peg_transfer.operators import Obs, StyleConfig, draw_style
 
 N_FEATURES = 8
 GRIP_FEATURES = 7  # x without the partner's own opening
 WORKSPACE = ((-0.15, -0.1, 0.015), (0.2, 0.1, 0.15))  # the right gripper's reach [m]
-PARTNER_MODELS = ("it2pfmbl", "pfmb", "ts")
-
-
-@dataclasses.dataclass(frozen=True)
-class OperatorsConfig:
-    """Demonstrators A and B (both hands) and the unseen test operator C."""
-
-    a: StyleConfig = StyleConfig(speed=0.04, curvature=0.15, hesitation_prob=0.2, hesitation_max=0.6,
-                                 tremor=1e-4, reaction=0.5, grip_time=0.5, aim=1e-3)
-    b: StyleConfig = StyleConfig(speed=0.03, curvature=-0.1, hesitation_prob=0.1, hesitation_max=0.4,
-                                 tremor=6e-5, reaction=0.7, grip_time=0.7, aim=7e-4)
-    c: StyleConfig = StyleConfig(speed=0.05, curvature=0.25, hesitation_prob=0.35, hesitation_max=1.0,
-                                 tremor=1.5e-4, tremor_freq=10.0, reaction=0.35, grip_time=0.4, aim=1.5e-3)
-
-    def validate(self, path: str = "operators") -> None:
-        for name in ("a", "b", "c"):
-            getattr(self, name).validate(f"{path}.{name}")
-
-
-@dataclasses.dataclass(frozen=True)
-class PartnerConfig:
-    """The whole experiment (``configs/partner.yaml``)."""
-
-    scene: SceneConfig = SceneConfig()
-    operators: OperatorsConfig = OperatorsConfig()
-    demos_per_operator: int = 60  # human–human demonstrations each by A and B
-    holdout_fraction: float = 0.2  # demonstrations kept out of the fit (trajectory error)
-    episodes: int = 100  # closed-loop test episodes with operator C
-    chunk_size: int = 100  # episodes per compiled call
-    max_speed: float = 0.08  # the partner robot's speed limit [m/s]
-    smooth_s: float = 0.2  # moving-average window of the demonstrated velocities [s]
-    grip_lookahead_s: float = 0.3  # h_ga learns the opening commanded this much later [s]
-    models: tuple[str, ...] = PARTNER_MODELS  # the partner's models: IT2 first, then baselines
-    fit: FitConfig = FitConfig()
-    seed: int = 0
-    record_episodes: int = 3  # episodes written to the Rerun recording
-    output: str = "results/partner"
-
-    def validate(self, path: str = "") -> None:
-        p = f"{path}." if path else ""
-        self.scene.validate(f"{p}scene")
-        self.operators.validate(f"{p}operators")
-        self.fit.validate(f"{p}fit")
-        checks = [
-            (self.demos_per_operator >= 2, "demos_per_operator", "must be >= 2"),
-            (0 < self.holdout_fraction < 1, "holdout_fraction", "must be in (0, 1)"),
-            (self.episodes >= 1, "episodes", "must be >= 1"),
-            (self.chunk_size >= 1, "chunk_size", "must be >= 1"),
-            (self.max_speed > 0, "max_speed", "must be > 0"),
-            (self.smooth_s >= 0, "smooth_s", "must be >= 0"),
-            (self.grip_lookahead_s >= 0, "grip_lookahead_s", "must be >= 0"),
-            (len(self.models) >= 1 and all(m in PARTNER_MODELS for m in self.models), "models",
-             f"must be a non-empty list from {PARTNER_MODELS}"),
-            (self.record_episodes >= 0, "record_episodes", "must be >= 0"),
-        ]
-        for ok, name, msg in checks:
-            if not ok:
-                raise ValueError(f"{p}{name}: {msg}, got {getattr(self, name)!r}")
 
 
 def features(obs: Obs, scene: Scene) -> jax.Array:
@@ -181,16 +123,28 @@ def _batched(scene_config: SceneConfig, kind: str, max_speed: float):
     return jax.jit(jax.vmap(make_rollout(scene, controller), in_axes=(0, 0, None, 0)))
 
 
-def run_episodes(runner, episodes: Episode, left_styles, right_arg, keys, chunk_size: int,
-                 label: str = "episodes", right_batched: bool = True) -> Record:
+def run_episodes(
+    runner,
+    episodes: Episode,
+    left_styles,
+    right_arg,
+    keys,
+    chunk_size: int,
+    label: str = "episodes",
+    right_batched: bool = True,
+) -> Record:
     """Run ``runner`` (from :func:`episode_runner`) over all episodes in equal chunks (one
     compilation; the last chunk padded with copies of its final episode), each chunk split over
-    the local devices when its size allows (:func:`fuzzyjax.sim.sharding.run_in_chunks`).  NumPy ``Record``."""
+    the local devices when its size allows (:func:`fuzzyjax.sim.batching.run_in_chunks`).  NumPy ``Record``."""
     if right_batched:
-        return run_in_chunks(runner, (episodes, left_styles, right_arg, keys), chunk_size, label=label,
-                             unit="episodes")
-    return run_in_chunks(lambda e, s, k: runner(e, s, right_arg, k), (episodes, left_styles, keys),
-                         chunk_size, label=label, unit="episodes")
+        return run_in_chunks(runner, (episodes, left_styles, right_arg, keys), chunk_size, label=label, unit="episodes")
+    return run_in_chunks(
+        lambda e, s, k: runner(e, s, right_arg, k),
+        (episodes, left_styles, keys),
+        chunk_size,
+        label=label,
+        unit="episodes",
+    )
 
 
 def episode_runner(scene: Scene, kind: str, config: PartnerConfig):
@@ -207,8 +161,7 @@ def draw_setup(config: PartnerConfig, style: StyleConfig, key: jax.Array, n: int
     k_ep, k_left, k_right, k_run = jax.random.split(key, 4)
     episodes = draw_episodes(config.scene, k_ep, n)
     draw = jax.vmap(lambda k: draw_style(style, k))
-    return episodes, draw(jax.random.split(k_left, n)), draw(jax.random.split(k_right, n)), \
-        jax.random.split(k_run, n)
+    return episodes, draw(jax.random.split(k_left, n)), draw(jax.random.split(k_right, n)), jax.random.split(k_run, n)
 
 
 def demonstrations(config: PartnerConfig, scene: Scene, runner) -> tuple[Record, Episode, np.ndarray]:
@@ -216,10 +169,10 @@ def demonstrations(config: PartnerConfig, scene: Scene, runner) -> tuple[Record,
     key = jax.random.key(config.seed)
     recs, eps, who = [], [], []
     for i, style in enumerate((config.operators.a, config.operators.b)):
-        episodes, left, right, keys = draw_setup(config, style, jax.random.fold_in(key, i),
-                                                 config.demos_per_operator)
-        recs.append(run_episodes(runner, episodes, left, right, keys, config.chunk_size,
-                                 label=f"demonstrations {'AB'[i]}"))
+        episodes, left, right, keys = draw_setup(config, style, jax.random.fold_in(key, i), config.demos_per_operator)
+        recs.append(
+            run_episodes(runner, episodes, left, right, keys, config.chunk_size, label=f"demonstrations {'AB'[i]}")
+        )
         eps.append(jax.tree.map(np.asarray, episodes))
         who.append(np.full(config.demos_per_operator, i))
     cat = lambda parts: jax.tree.map(lambda *a: np.concatenate(a), *parts)
@@ -232,11 +185,18 @@ def demonstrations(config: PartnerConfig, scene: Scene, runner) -> tuple[Record,
 def observations(record: Record, episodes: Episode) -> Obs:
     """Per-step observations ``(E, T, ...)`` rebuilt from records (block velocity not kept)."""
     n, t = record.theta_left.shape
-    return Obs(t=np.zeros((n, t), np.float32), p_left=record.p_left, p_right=record.p_right,
-               theta_left=record.theta_left, theta_right=record.theta_right, block=record.block,
-               block_vel=np.zeros_like(record.block), held_left=record.held_left,
-               held_right=record.held_right,
-               peg_target=np.broadcast_to(episodes.peg_target[:, None], (n, t, 2)))
+    return Obs(
+        t=np.zeros((n, t), np.float32),
+        p_left=record.p_left,
+        p_right=record.p_right,
+        theta_left=record.theta_left,
+        theta_right=record.theta_right,
+        block=record.block,
+        block_vel=np.zeros_like(record.block),
+        held_left=record.held_left,
+        held_right=record.held_right,
+        peg_target=np.broadcast_to(episodes.peg_target[:, None], (n, t, 2)),
+    )
 
 
 def moving_average(a: np.ndarray, window: int, axis: int = 1) -> np.ndarray:
@@ -286,12 +246,11 @@ def split_demos(who: np.ndarray, holdout_fraction: float, seed: int) -> tuple[np
 def fit_partner(x, v, theta, mask, name: str, config: FitConfig, seed: int) -> PartnerModels:
     """Fit ``h_mt`` (on ``x``) and ``h_ga`` (on ``x[..., :GRIP_FEATURES]``) of model ``name`` on
     the masked demonstration steps: ``x (E, T, 8)``, ``v (E, T, 3)``, ``theta (E, T)``."""
-    spec = model_spec(name, config)
+    config = family_config(name, config)
     z = x[mask]
     zg = z[:, :GRIP_FEATURES]
-    motion = fit(z, v[mask], np.asarray(signal(jnp.asarray(z))), config=spec.config, key=seed)
-    gripper = fit(zg, theta[mask][:, None], np.asarray(signal(jnp.asarray(zg))), config=spec.config,
-                  key=seed + 1)
+    motion = fit(z, v[mask], np.asarray(signal(jnp.asarray(z))), config=config, key=seed)
+    gripper = fit(zg, theta[mask][:, None], np.asarray(signal(jnp.asarray(zg))), config=config, key=seed + 1)
     return PartnerModels(motion, gripper, jnp.asarray(z.min(axis=0)), jnp.asarray(z.max(axis=0)))
 
 

@@ -16,10 +16,10 @@ import itertools
 import jax
 import numpy as np
 
-from .baselines import ModelSpec
-from .config import ForceSelectConfig
-from .data import validation_masks, validation_split
-from .sweep import evaluate, fit_many, predict_many
+from fuzzyjax.force.config import ForceSelectConfig
+from fuzzyjax.force.data import validation_masks, validation_split
+from fuzzyjax.force.models import ModelSpec
+from fuzzyjax.sweep import evaluate, fit_many, predict_many
 
 
 def trial_folds(train_mask: np.ndarray, levels: np.ndarray, folds: int, seed: int) -> np.ndarray:
@@ -51,8 +51,9 @@ def candidates(spec: ModelSpec, sel: ForceSelectConfig) -> list[tuple[dict, Mode
 
 def _cv_mse(spec: ModelSpec, z, u, y, train_masks, levels, keys, sel: ForceSelectConfig, batch_size, devices):
     """Pooled held-out MSE ``(P,)`` of ``spec`` at every point (grouped, stratified folds)."""
+    u = spec.signal_of(u)
     trials, t, _ = z.shape
-    flat = lambda a: np.asarray(a).reshape(trials * t, -1)  # noqa: E731
+    flat = lambda a: np.asarray(a).reshape(trials * t, -1)
     rows_w, rows_v, held, row_keys = [], [], [], []
     for p, mask in enumerate(train_masks):
         fold = trial_folds(mask, levels, sel.folds, 20_000 + p)
@@ -63,9 +64,18 @@ def _cv_mse(spec: ModelSpec, z, u, y, train_masks, levels, keys, sel: ForceSelec
             rows_v.append(np.repeat(val.astype(np.float32), t))
             held.append((p, fold == f))
             row_keys.append(jax.random.fold_in(keys[p], f))
-    params = fit_many(spec, flat(z), flat(y), flat(u), np.stack(rows_w), np.stack(rows_v), jax.numpy.stack(row_keys),
-                      batch_size=batch_size, devices=devices)
-    pred = np.asarray(predict_many(spec, params, flat(z), flat(u), batch_size=batch_size, devices=devices))
+    params = fit_many(
+        spec.config,
+        flat(z),
+        flat(y),
+        flat(u),
+        np.stack(rows_w),
+        np.stack(rows_v),
+        jax.numpy.stack(row_keys),
+        batch_size=batch_size,
+        devices=devices,
+    )
+    pred = np.asarray(predict_many(spec.config, params, flat(z), flat(u), batch_size=batch_size, devices=devices))
     sse, count = np.zeros(len(train_masks)), np.zeros(len(train_masks))
     err = np.square(pred.reshape(len(held), trials, t, -1) - np.asarray(y)[None]).mean(-1).sum(-1)  # (rows, trials)
     for row, (p, trial_sel) in enumerate(held):
@@ -74,21 +84,47 @@ def _cv_mse(spec: ModelSpec, z, u, y, train_masks, levels, keys, sel: ForceSelec
     return sse / count
 
 
-def evaluate_selected(spec: ModelSpec, z, u, y_train, y_test, train_masks, keys, levels, sel: ForceSelectConfig,
-                      batch_size="auto", devices=None) -> tuple[dict, list[dict]]:
+def evaluate_selected(
+    spec: ModelSpec,
+    z,
+    u,
+    y_train,
+    y_test,
+    train_masks,
+    keys,
+    levels,
+    sel: ForceSelectConfig,
+    batch_size="auto",
+    devices=None,
+) -> tuple[dict, list[dict]]:
     """:func:`fuzzyjax.sweep.evaluate`'s scores with each point's settings chosen by grouped CV
     on its training trials (targets ``y_train``). Returns the scores and, per point, the chosen
     settings with every candidate's CV MSE."""
     val_masks = validation_masks(train_masks, sel.val_trials)
     cands = candidates(spec, sel)
     cv, scores = [], []
-    for settings, cand in cands:
+    for _settings, cand in cands:
         cv.append(_cv_mse(cand, z, u, y_train, train_masks, levels, keys, sel, batch_size, devices))
-        scores.append(evaluate(cand, z, u, y_train, y_test, train_masks, keys, levels, val_masks=val_masks,
-                               batch_size=batch_size, devices=devices))
+        scores.append(
+            evaluate(
+                cand.config,
+                z,
+                cand.signal_of(u),
+                y_train,
+                y_test,
+                train_masks,
+                keys,
+                levels,
+                val_masks=val_masks,
+                batch_size=batch_size,
+                devices=devices,
+            )
+        )
     cv = np.stack(cv)  # (C, P)
     pick = np.argmin(cv, axis=0)
     chosen = {k: np.stack([s[k] for s in scores])[pick, np.arange(len(pick))] for k in scores[0]}
-    report = [{"chosen": cands[c][0], "candidates": [s for s, _ in cands], "cv_mse": [float(v) for v in cv[:, p]]}
-              for p, c in enumerate(pick)]
+    report = [
+        {"chosen": cands[c][0], "candidates": [s for s, _ in cands], "cv_mse": [float(v) for v in cv[:, p]]}
+        for p, c in enumerate(pick)
+    ]
     return chosen, report

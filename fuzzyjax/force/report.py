@@ -1,4 +1,4 @@
-"""Tables, CSV/JSON files and plots of the force-estimation protocols (:mod:`fuzzyjax.protocols`)."""
+"""Tables, CSV/JSON files and plots of the force-estimation protocols (:mod:`fuzzyjax.force.protocols`)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,24 @@ from pathlib import Path
 
 import numpy as np
 
-from .stats import paired_difference
+from fuzzyjax.stats import paired_difference
 
 COLUMNS = ("model", "fraction", "seed", "n_train", "rmse", "mae", "srmse", "smae", "nrmse")
 LEVELS = ("shallow", "medium", "deep")
 SCOPES = (("all", ""),) + tuple((lv, f"level{k}/") for k, lv in enumerate(LEVELS))  # (depth, metric prefix)
-PAIRED_COLUMNS = ("model", "baseline", "fraction", "n", "mean_a", "mean_b", "mean_diff", "ci_low", "ci_high",
-                  "p", "wins")
+PAIRED_COLUMNS = (
+    "model",
+    "baseline",
+    "fraction",
+    "n",
+    "mean_a",
+    "mean_b",
+    "mean_diff",
+    "ci_low",
+    "ci_high",
+    "p",
+    "wins",
+)
 
 
 def reference_model(models) -> str | None:
@@ -67,8 +78,9 @@ def paired_fewshot(rows: list[dict], metric: str = "srmse", confidence: float = 
             if name == model or not seeds:
                 continue
             res = paired_difference([mine[s] for s in seeds], [other[s] for s in seeds], confidence)
-            out.append({"model": model, "baseline": name, "fraction": fraction,
-                        **{k: res[k] for k in PAIRED_COLUMNS[3:]}})
+            out.append(
+                {"model": model, "baseline": name, "fraction": fraction, **{k: res[k] for k in PAIRED_COLUMNS[3:]}}
+            )
     return out
 
 
@@ -77,20 +89,27 @@ def paired_fewshot_markdown(paired: list[dict], metric: str = "srmse", confidenc
     if not paired:
         return "No IT2 model to compare with.\n"
     model = paired[0]["model"]
-    lines = [_paired_caption(model, metric, confidence, "same seed"), "",
-             f"| fraction | baseline | n | {metric.upper()} {model} | {metric.upper()} baseline | difference "
-             f"| {confidence * 100:g} % CI | Wilcoxon p | wins |",
-             "|---" * 9 + "|"]
+    lines = [
+        _paired_caption(model, metric, confidence, "same seed"),
+        "",
+        f"| fraction | baseline | n | {metric.upper()} {model} | {metric.upper()} baseline | difference "
+        f"| {confidence * 100:g} % CI | Wilcoxon p | wins |",
+        "|---" * 9 + "|",
+    ]
     for r in paired:
-        lines.append(f"| {r['fraction']:g} | {r['baseline']} | {r['n']} | {r['mean_a']:.2f} | {r['mean_b']:.2f} | "
-                     f"{_paired_cells(r)} |")
+        lines.append(
+            f"| {r['fraction']:g} | {r['baseline']} | {r['n']} | {r['mean_a']:.2f} | {r['mean_b']:.2f} | "
+            f"{_paired_cells(r)} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def _paired_caption(model: str, metric: str, confidence: float, pairing: str) -> str:
-    return (f"Paired {metric.upper()} differences, {model} − baseline ({pairing}; negative: {model} lower): "
-            f"mean, {confidence * 100:g} % t confidence interval, two-sided Wilcoxon signed-rank p, "
-            f"seeds where {model} is lower.")
+    return (
+        f"Paired {metric.upper()} differences, {model} − baseline ({pairing}; negative: {model} lower): "
+        f"mean, {confidence * 100:g} % t confidence interval, two-sided Wilcoxon signed-rank p, "
+        f"seeds where {model} is lower."
+    )
 
 
 def _paired_cells(r: dict) -> str:
@@ -166,9 +185,14 @@ def paired(results: dict, metric: str = "srmse", confidence: float = 0.95) -> di
     for name, by_cond in results.items():
         if name == model:
             continue
-        out[name] = {cond: {scope: paired_difference(mine[cond][p + metric], by_cond[cond][p + metric], confidence)
-                            for scope, p in SCOPES}
-                     for cond in mine if cond in by_cond}
+        out[name] = {
+            cond: {
+                scope: paired_difference(mine[cond][p + metric], by_cond[cond][p + metric], confidence)
+                for scope, p in SCOPES
+            }
+            for cond in mine
+            if cond in by_cond
+        }
     return {"model": model, "metric": metric, "confidence": confidence, "baselines": out}
 
 
@@ -199,20 +223,25 @@ def write_compare(out_dir: Path, results: dict, timing: dict) -> None:
 def markdown(rows: list[dict], pair: dict) -> str:
     """The summary table (mean ± std over seeds) and, with an IT2 model, the paired table of
     :func:`paired` (``pair``)."""
-    lines = ["| model | depth | SRMSE clean | SMAE clean | SRMSE robust | SMAE robust |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| model | depth | SRMSE clean | SMAE clean | SRMSE robust | SMAE robust |", "|---|---|---|---|---|---|"]
     index = {(r["model"], r["condition"], r["depth"]): r for r in rows}
     for model in dict.fromkeys(r["model"] for r in rows):
         for depth in ("all", *LEVELS):
             c, b = index[(model, "clean", depth)], index[(model, "robust", depth)]
-            cell = lambda r, m: f"{r[m + '_mean']:.1f} ± {r[m + '_std']:.1f}"  # noqa: E731
-            lines.append(f"| {model} | {depth} | {cell(c, 'srmse')} | {cell(c, 'smae')} | "
-                         f"{cell(b, 'srmse')} | {cell(b, 'smae')} |")
+            cell = lambda r, m: f"{r[m + '_mean']:.1f} ± {r[m + '_std']:.1f}"
+            lines.append(
+                f"| {model} | {depth} | {cell(c, 'srmse')} | {cell(c, 'smae')} | "
+                f"{cell(b, 'srmse')} | {cell(b, 'smae')} |"
+            )
     if pair:
         model, metric, conf = pair["model"], pair["metric"], pair["confidence"]
-        lines += ["", _paired_caption(model, metric, conf, "same seeds and splits"), "",
-                  f"| baseline | condition | depth | difference | {conf * 100:g} % CI | Wilcoxon p | wins |",
-                  "|---" * 7 + "|"]
+        lines += [
+            "",
+            _paired_caption(model, metric, conf, "same seeds and splits"),
+            "",
+            f"| baseline | condition | depth | difference | {conf * 100:g} % CI | Wilcoxon p | wins |",
+            "|---" * 7 + "|",
+        ]
         for name, by_cond in pair["baselines"].items():
             for cond, by_depth in by_cond.items():
                 lines += [f"| {name} | {cond} | {depth} | {_paired_cells(r)} |" for depth, r in by_depth.items()]
@@ -231,10 +260,18 @@ def plot_compare(rows: list[dict], path: Path) -> None:
     width = 0.8 / len(models)
     for ax, metric in zip(axes, ("srmse", "smae")):
         for i, model in enumerate(models):
-            sel = [next(r for r in rows if r["model"] == model and r["condition"] == "clean" and r["depth"] == s)
-                   for s in scopes]
-            ax.bar(np.arange(len(scopes)) + i * width, [r[f"{metric}_mean"] for r in sel], width,
-                   yerr=[r[f"{metric}_std"] for r in sel], label=model, capsize=2)
+            sel = [
+                next(r for r in rows if r["model"] == model and r["condition"] == "clean" and r["depth"] == s)
+                for s in scopes
+            ]
+            ax.bar(
+                np.arange(len(scopes)) + i * width,
+                [r[f"{metric}_mean"] for r in sel],
+                width,
+                yerr=[r[f"{metric}_std"] for r in sel],
+                label=model,
+                capsize=2,
+            )
         ax.set_xticks(np.arange(len(scopes)) + 0.4 - width / 2, scopes)
         ax.set_ylabel(f"{metric.upper()} over test trials [N]")
     axes[0].legend(fontsize=8)

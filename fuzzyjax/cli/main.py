@@ -6,24 +6,31 @@ Each subcommand is a ``_add_<name>(subparsers)`` that registers a ``run(args) ->
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from fuzzyjax.sim import load_pressing_config, simulate
+    from fuzzyjax.schema import load_config
+    from fuzzyjax.sim import PressingConfig, simulate
 
-    config = load_pressing_config(args.config)  # refuse a bad config before any compilation
+    config = load_config(PressingConfig, args.config)  # refuse a bad config before any compilation
     trials = simulate(config, args.seed)
     trials.save(args.out)
-    print(f"wrote {args.out}: {trials.n_trials} trials × {trials.n_samples} samples "
-          f"(ΔT = {trials.dt:g} s)", file=sys.stderr)
+    print(
+        f"wrote {args.out}: {trials.n_trials} trials × {trials.n_samples} samples (ΔT = {trials.dt:g} s)",
+        file=sys.stderr,
+    )
     return 0
 
 
 def _add_simulate(subparsers) -> None:
-    p = subparsers.add_parser("simulate", help="simulate the finger-pressing data set (MJX)",
-                              description="Simulate the finger-pressing trials of CONFIG into an .npz file.")
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate the finger-pressing data set (MJX)",
+        description="Simulate the finger-pressing trials of CONFIG into an .npz file.",
+    )
     p.add_argument("config", type=Path, help="YAML config, e.g. configs/pressing.yaml")
     p.add_argument("--out", type=Path, required=True, help="output .npz file")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same data)")
@@ -34,17 +41,23 @@ def _add_simulate(subparsers) -> None:
 
 def _config_args(p) -> None:
     p.add_argument("config", type=Path, help="YAML config")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config entry, e.g. --set sweep.seeds=3 (repeatable)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config entry, e.g. --set sweep.seeds=3 (repeatable)",
+    )
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from fuzzyjax.config import FewshotConfig, load_config
-    from fuzzyjax.protocols import run_fewshot
-    from fuzzyjax.report import aggregate
+    from fuzzyjax.force.config import FewshotConfig
+    from fuzzyjax.force.protocols import run_fewshot
+    from fuzzyjax.force.report import aggregate
+    from fuzzyjax.schema import load_config
 
-    cfg = load_config(FewshotConfig, args.config, args.set).validate()
+    cfg = load_config(FewshotConfig, args.config, args.set)
     rows = run_fewshot(cfg)
     print(f"test RMSE per trial [N], mean ± std over {cfg.sweep.seeds} seeds; results in {cfg.sweep.output}")
     for name, (fr, mean, std) in aggregate(rows, "rmse").items():
@@ -53,43 +66,53 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _add_sweep(subparsers) -> None:
-    p = subparsers.add_parser("sweep", help="few-shot sweep: error vs training fraction (paper Fig. 2a)",
-                              description="Fit every model at every training fraction x seed (one vectorised "
-                                          "computation per model) and write points.csv, paired.csv, paired.md, "
-                                          "fewshot.png, timing.json.")
+    p = subparsers.add_parser(
+        "sweep",
+        help="few-shot sweep: error vs training fraction (paper Fig. 2a)",
+        description="Fit every model at every training fraction x seed (one vectorised "
+        "computation per model) and write points.csv, paired.csv, paired.md, "
+        "fewshot.png, timing.json.",
+    )
     _config_args(p)
     p.set_defaults(run=_sweep)
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from fuzzyjax.config import CompareConfig, load_config
-    from fuzzyjax.protocols import run_compare
+    from fuzzyjax.force.config import CompareConfig
+    from fuzzyjax.force.protocols import run_compare
+    from fuzzyjax.schema import load_config
 
-    cfg = load_config(CompareConfig, args.config, args.set).validate()
+    cfg = load_config(CompareConfig, args.config, args.set)
     run_compare(cfg)
     print((Path(cfg.output) / "summary.md").read_text())
     return 0
 
 
 def _add_compare(subparsers) -> None:
-    p = subparsers.add_parser("compare", help="model comparison at one fraction: SRMSE/SMAE (paper Fig. 2b)",
-                              description="Compare the models at one training fraction over seeds, with clean and "
-                                          "corrupted training forces; write summary.{md,csv,json} and compare.png.")
+    p = subparsers.add_parser(
+        "compare",
+        help="model comparison at one fraction: SRMSE/SMAE (paper Fig. 2b)",
+        description="Compare the models at one training fraction over seeds, with clean and "
+        "corrupted training forces; write summary.{md,csv,json} and compare.png.",
+    )
     _config_args(p)
     p.set_defaults(run=_compare)
 
 
 def _train(args: argparse.Namespace) -> int:
-    from fuzzyjax.config import load_config
-    from fuzzyjax.run_config import TrainConfig
-    from fuzzyjax import runner
+    from fuzzyjax.cli import runner
+    from fuzzyjax.cli.run_config import TrainConfig
+    from fuzzyjax.schema import load_config
 
-    cfg = load_config(TrainConfig, args.config, args.set).validate()
+    cfg = load_config(TrainConfig, args.config, args.set)
     try:
         result = runner.train(cfg, resume=args.resume)
     except KeyboardInterrupt:
-        print(f"fuzzyjax train: interrupted; the latest checkpoint in {cfg.output}/checkpoints is kept, "
-              f"continue with: fuzzyjax train {args.config} --resume", file=sys.stderr)
+        print(
+            f"fuzzyjax train: interrupted; the latest checkpoint in {cfg.output}/checkpoints is kept, "
+            f"continue with: fuzzyjax train {args.config} --resume",
+            file=sys.stderr,
+        )
         return 130
     print(f"test metrics of {result.run_dir} ({result.steps} fine-tuning epochs):")
     print(result.table)
@@ -100,12 +123,14 @@ def _train(args: argparse.Namespace) -> int:
 
 def _add_train(subparsers) -> None:
     p = subparsers.add_parser(
-        "train", help="train a model from a config, with checkpoints; print test metrics",
+        "train",
+        help="train a model from a config, with checkpoints; print test metrics",
         description="Fit the IT2 polynomial fuzzy model of CONFIG on the training trials (rule structure, "
-                    "robust LS, fine-tuning in pieces of checkpoint.every epochs, each checkpointed), "
-                    "then write the model, config.yaml and metrics.json into the config's output folder "
-                    "and print the test metrics. Ctrl-C keeps the latest checkpoint; --resume continues "
-                    "it and ends with the same parameters as an uninterrupted run.")
+        "robust LS, fine-tuning in pieces of checkpoint.every epochs, each checkpointed), "
+        "then write the model, config.yaml and metrics.json into the config's output folder "
+        "and print the test metrics. Ctrl-C keeps the latest checkpoint; --resume continues "
+        "it and ends with the same parameters as an uninterrupted run.",
+    )
     _config_args(p)
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in the output folder")
     p.add_argument("--record", action="store_true", help="also write OUTPUT/recording.rrd (see `fuzzyjax record`)")
@@ -118,7 +143,7 @@ def _run_dir_args(p) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from fuzzyjax import runner
+    from fuzzyjax.cli import runner
 
     result = runner.evaluate(args.run_dir)
     print(f"test metrics of {result.run_dir}:")
@@ -128,15 +153,17 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _add_evaluate(subparsers) -> None:
     p = subparsers.add_parser(
-        "evaluate", help="recompute the test metrics of a trained run",
+        "evaluate",
+        help="recompute the test metrics of a trained run",
         description="Load the model and config.yaml of RUN_DIR and print the test metrics (SRMSE, SMAE, "
-                    "mean RMSE, NRMSE; overall and per depth level) without retraining.")
+        "mean RMSE, NRMSE; overall and per depth level) without retraining.",
+    )
     _run_dir_args(p)
     p.set_defaults(run=_evaluate)
 
 
 def _record(args: argparse.Namespace) -> int:
-    from fuzzyjax import runner
+    from fuzzyjax.cli import runner
 
     print(f"wrote {runner.record(args.run_dir, args.out, spawn=args.spawn)}", file=sys.stderr)
     return 0
@@ -144,12 +171,16 @@ def _record(args: argparse.Namespace) -> int:
 
 def _add_record(subparsers) -> None:
     p = subparsers.add_parser(
-        "record", help="write a Rerun recording (.rrd) of a trained run",
+        "record",
+        help="write a Rerun recording (.rrd) of a trained run",
         description="Write a Rerun .rrd of RUN_DIR: per recorded test trial (record.trials of the config) the "
-                    "measured and predicted force, the IT2 interval band, the error, the finger position, "
-                    "the press depth and the rule firing over time, and the training loss curve.")
+        "measured and predicted force, the IT2 interval band, the error, the finger position, "
+        "the press depth and the rule firing over time, and the training loss curve.",
+    )
     _run_dir_args(p)
-    p.add_argument("--out", type=Path, default=None, metavar="FILE.rrd", help="output file (default RUN_DIR/recording.rrd)")
+    p.add_argument(
+        "--out", type=Path, default=None, metavar="FILE.rrd", help="output file (default RUN_DIR/recording.rrd)"
+    )
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the file when one is installed")
     p.set_defaults(run=_record)
 
@@ -157,10 +188,10 @@ def _add_record(subparsers) -> None:
 def _partner(args: argparse.Namespace) -> int:
     import json
 
-    from fuzzyjax.config import load_config
-    from fuzzyjax.partner import PartnerConfig
-    from fuzzyjax.partner_protocol import run_partner
-    from fuzzyjax.partner_report import HEADLINE, write_partner
+    from fuzzyjax.partner.config import PartnerConfig
+    from fuzzyjax.partner.protocol import run_partner
+    from fuzzyjax.partner.report import HEADLINE, write_partner
+    from fuzzyjax.schema import load_config
 
     cfg = load_config(PartnerConfig, args.config, args.set)
     files = write_partner(Path(cfg.output), run_partner(cfg), cfg)
@@ -170,10 +201,13 @@ def _partner(args: argparse.Namespace) -> int:
 
 
 def _add_partner(subparsers) -> None:
-    p = subparsers.add_parser("partner", help="shared-control peg transfer with a learned Robotic Partner",
-                              description="Demonstrations by operators A and B, IT2 PFMBL partner models and "
-                                          "baselines, closed loop with operator C; write summary.json, plots "
-                                          "and episodes.rrd.")
+    p = subparsers.add_parser(
+        "partner",
+        help="shared-control peg transfer with a learned Robotic Partner",
+        description="Demonstrations by operators A and B, IT2 PFMBL partner models and "
+        "baselines, closed loop with operator C; write summary.json, plots "
+        "and episodes.rrd.",
+    )
     _config_args(p)
     p.set_defaults(run=_partner)
 
@@ -181,6 +215,7 @@ def _add_partner(subparsers) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fuzzyjax", description="IT2 polynomial fuzzy models in JAX.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress messages, warnings and errors only")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_simulate(subparsers)
     _add_train(subparsers)
@@ -201,8 +236,31 @@ def _hide_closed_event_loop(unraisable) -> None:
     sys.__unraisablehook__(unraisable)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is at the time (tests and notebooks replace it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _):
+        pass
+
+
+def _show_progress(quiet: bool) -> None:
+    """The library's log records (progress at INFO) on stderr, once per process."""
+    logger = logging.getLogger("fuzzyjax")
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if quiet else logging.INFO)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _show_progress(args.quiet)
     if not args.debug:
         # left installed: the callbacks can arrive after main() has returned
         sys.unraisablehook = _hide_closed_event_loop

@@ -1,11 +1,11 @@
 """The force-estimation protocols: the few-shot sweep (paper Fig. 2a) and the model comparison
 at one training fraction (Fig. 2b). Each model's sweep over fractions x seeds is one vectorised
-computation (:func:`fuzzyjax.sweep.evaluate`); outputs are written by :mod:`fuzzyjax.report`.
+computation (:func:`fuzzyjax.sweep.evaluate`); outputs are written by :mod:`fuzzyjax.force.report`.
 """
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from pathlib import Path
 
@@ -13,13 +13,16 @@ import jax
 import numpy as np
 import yaml
 
-from . import report
-from .report import COLUMNS
-from .baselines import model_spec
-from .config import CompareConfig, FewshotConfig, to_dict
-from .data import corrupt_forces, dynamics_dataset, load_or_simulate, stratified_split, validation_masks
-from .protocol_select import evaluate_selected
-from .sweep import evaluate
+from fuzzyjax.force import report
+from fuzzyjax.force.config import CompareConfig, FewshotConfig
+from fuzzyjax.force.data import corrupt_forces, dynamics_dataset, load_or_simulate, stratified_split, validation_masks
+from fuzzyjax.force.models import model_spec
+from fuzzyjax.force.report import COLUMNS
+from fuzzyjax.force.select import evaluate_selected
+from fuzzyjax.schema import to_dict
+from fuzzyjax.sweep import evaluate
+
+logger = logging.getLogger(__name__)
 
 CONDITIONS = ("clean", "robust")
 
@@ -49,17 +52,45 @@ def run_fewshot(cfg: FewshotConfig) -> list[dict]:
         t0 = time.perf_counter()
         spec = model_spec(name, cfg.fit)
         if cfg.sweep.select is not None:
-            res, chosen[name] = evaluate_selected(spec, z, u, y, y, train, keys, trials.depth_level, cfg.sweep.select,
-                                                  batch_size=cfg.sweep.batch_size, devices=cfg.sweep.devices)
+            res, chosen[name] = evaluate_selected(
+                spec,
+                z,
+                u,
+                y,
+                y,
+                train,
+                keys,
+                trials.depth_level,
+                cfg.sweep.select,
+                batch_size=cfg.sweep.batch_size,
+                devices=cfg.sweep.devices,
+            )
         else:
-            res = evaluate(spec, z, u, y, y, train, keys, trials.depth_level,
-                           val_masks=val if cfg.sweep.val_trials > 0 else None, batch_size=cfg.sweep.batch_size,
-                           devices=cfg.sweep.devices)
+            res = evaluate(
+                spec.config,
+                z,
+                spec.signal_of(u),
+                y,
+                y,
+                train,
+                keys,
+                trials.depth_level,
+                val_masks=val if cfg.sweep.val_trials > 0 else None,
+                batch_size=cfg.sweep.batch_size,
+                devices=cfg.sweep.devices,
+            )
         timing[name] = time.perf_counter() - t0
-        print(f"fewshot: {name}: {len(grid)} fits in {timing[name]:.1f} s", file=sys.stderr, flush=True)
+        logger.info("fewshot: %s: %d fits in %.1f s", name, len(grid), timing[name])
         for i, (f, s) in enumerate(grid):
-            rows.append({"model": name, "fraction": f, "seed": s, "n_train": int(train[i].sum()),
-                         **{k: float(res[k][i]) for k in COLUMNS[4:]}})
+            rows.append(
+                {
+                    "model": name,
+                    "fraction": f,
+                    "seed": s,
+                    "n_train": int(train[i].sum()),
+                    **{k: float(res[k][i]) for k in COLUMNS[4:]},
+                }
+            )
     timing["total"] = sum(timing.values())
     timing["backend"] = jax.default_backend()
     report.write_fewshot(out_dir, rows, timing)
@@ -92,17 +123,35 @@ def run_compare(cfg: CompareConfig) -> dict:
         results[name] = {}
         for cond, y_train in zip(CONDITIONS, (y, y_bad)):
             if cfg.select is None:
-                results[name][cond] = evaluate(spec, z, u, y_train, y, train, keys, trials.depth_level,
-                                               batch_size=cfg.batch_size, devices=cfg.devices)
+                results[name][cond] = evaluate(
+                    spec.config,
+                    z,
+                    spec.signal_of(u),
+                    y_train,
+                    y,
+                    train,
+                    keys,
+                    trials.depth_level,
+                    batch_size=cfg.batch_size,
+                    devices=cfg.devices,
+                )
             else:
                 results[name][cond], chosen[f"{name}/{cond}"] = evaluate_selected(
-                    spec, z, u, y_train, y, train, keys, trials.depth_level, cfg.select,
-                    batch_size=cfg.batch_size, devices=cfg.devices)
+                    spec,
+                    z,
+                    u,
+                    y_train,
+                    y,
+                    train,
+                    keys,
+                    trials.depth_level,
+                    cfg.select,
+                    batch_size=cfg.batch_size,
+                    devices=cfg.devices,
+                )
         timing[name] = time.perf_counter() - t0
-        print(f"compare: {name}: {2 * cfg.seeds} fits in {timing[name]:.1f} s", file=sys.stderr, flush=True)
+        logger.info("compare: %s: %d fits in %.1f s", name, 2 * cfg.seeds, timing[name])
     report.write_compare(out_dir, results, timing)
     if chosen:
         _write_selection(out_dir, chosen, [{"seed": s} for s in range(cfg.seeds)])
     return results
-
-

@@ -10,7 +10,7 @@ Protocol (``configs/partner.yaml``):
 3. Closed loop with the unseen operator C on the left and the partner on the right, over
    ``episodes`` randomised poses; the same episodes with C driving both hands alone.
 4. Measures: success, completion time, workload (below), written by
-   :mod:`fuzzyjax.partner_report`.
+   :mod:`fuzzyjax.partner.report`.
 
 Workload: the operator's *engaged hand-time*, summed over the hands the operator drives, of
 the time each hand is busy with the task (from leaving its initial wait to entering its final
@@ -21,14 +21,14 @@ the same episodes (poses, C's style draws and keys are shared by the two conditi
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 
 import jax
 import numpy as np
 
-from .partner import (
-    PartnerConfig,
+from fuzzyjax.partner.config import PartnerConfig
+from fuzzyjax.partner.policy import (
     PartnerModels,
     demo_dataset,
     demonstrations,
@@ -39,7 +39,9 @@ from .partner import (
     run_episodes,
     split_demos,
 )
-from .sim.peg_transfer import Record, Scene, make_scene, task_outcome
+from fuzzyjax.sim.peg_transfer import Record, Scene, make_scene, task_outcome
+
+logger = logging.getLogger(__name__)
 
 
 def engaged(record: Record, hand: str) -> tuple[np.ndarray, np.ndarray]:
@@ -58,10 +60,14 @@ def outcome_stats(record: Record, peg_target, scene: Scene) -> dict:
     out = task_outcome(record, peg_target, scene)
     done = out.completion_s[out.success]
     stat = lambda f: float(f(done)) if done.size else float("nan")
-    return {"success_rate": float(out.success.mean()), "n_episodes": int(out.success.size),
-            "completion_s_median": stat(np.median),
-            "completion_s_p90": stat(lambda a: np.percentile(a, 90)),
-            "success": out.success, "completion_s": out.completion_s}
+    return {
+        "success_rate": float(out.success.mean()),
+        "n_episodes": int(out.success.size),
+        "completion_s_median": stat(np.median),
+        "completion_s_p90": stat(lambda a: np.percentile(a, 90)),
+        "success": out.success,
+        "completion_s": out.completion_s,
+    }
 
 
 def trajectory_error(models: PartnerModels, x, v, theta, mask, record: Record, scene: Scene) -> dict:
@@ -75,17 +81,20 @@ def trajectory_error(models: PartnerModels, x, v, theta, mask, record: Record, s
     start = np.broadcast_to(np.asarray(scene.home_right), (cmd.shape[0], 1, 3))
     estimate = start + np.cumsum(v_hat, axis=1) * dt
     pos_err = (estimate - cmd)[mask]
-    return {"position_rmse_mm": (1e3 * np.sqrt((pos_err ** 2).mean(axis=0))).tolist(),
-            "theta_rmse_rad": float(np.sqrt(((theta_hat - theta)[mask] ** 2).mean())),
-            "velocity_rmse_mm_s": (1e3 * np.sqrt(((v_hat - v)[mask] ** 2).mean(axis=0))).tolist(),
-            "velocity_rms_mm_s": (1e3 * np.sqrt((v[mask] ** 2).mean(axis=0))).tolist(),
-            "estimate": estimate, "theta_hat": theta_hat}
+    return {
+        "position_rmse_mm": (1e3 * np.sqrt((pos_err**2).mean(axis=0))).tolist(),
+        "theta_rmse_rad": float(np.sqrt(((theta_hat - theta)[mask] ** 2).mean())),
+        "velocity_rmse_mm_s": (1e3 * np.sqrt(((v_hat - v)[mask] ** 2).mean(axis=0))).tolist(),
+        "velocity_rms_mm_s": (1e3 * np.sqrt((v[mask] ** 2).mean(axis=0))).tolist(),
+        "estimate": estimate,
+        "theta_hat": theta_hat,
+    }
 
 
 def run_partner(config: PartnerConfig) -> dict:
     """Run the whole protocol; returns every measure, the records and the fitted models."""
     tic = time.perf_counter()
-    log = lambda msg: print(f"partner: {msg} ({time.perf_counter() - tic:.0f} s)", file=sys.stderr, flush=True)
+    log = lambda msg: logger.info("partner: %s (%.0f s)", msg, time.perf_counter() - tic)
     scene = make_scene(config.scene)
     scripted = episode_runner(scene, "scripted", config)
     demos, demo_eps, who = demonstrations(config, scene, scripted)
@@ -113,8 +122,9 @@ def run_partner(config: PartnerConfig) -> dict:
         fitted = fit_partner(x, v, theta, train_mask, name, config.fit, config.seed)
         log(f"fitted {name}: {fitted.motion.n_rules} / {fitted.gripper.n_rules} rules")
         err = trajectory_error(fitted, x[test], v[test], theta[test], mask[test], held_out, scene)
-        rec = run_episodes(partner, episodes, left, fitted, keys, config.chunk_size,
-                           label=f"operator C + {name}", right_batched=False)
+        rec = run_episodes(
+            partner, episodes, left, fitted, keys, config.chunk_size, label=f"operator C + {name}", right_batched=False
+        )
         stats = outcome_stats(rec, target, scene)
         t_l, path_l = engaged(rec, "left")
         stats.update(engaged_s=t_l * config.scene.control_dt, path_m=path_l, trajectory=err)
@@ -122,8 +132,10 @@ def run_partner(config: PartnerConfig) -> dict:
         stats["path_reduction"] = float(1.0 - stats["path_m"].mean() / results["alone"]["path_m"].mean())
         results[name] = stats
         models[name], records[name] = fitted, rec
-        log(f"{name}: success {stats['success_rate']:.2f}, median {stats['completion_s_median']:.1f} s, "
-            f"workload reduction {stats['workload_reduction']:.2f}")
+        log(
+            f"{name}: success {stats['success_rate']:.2f}, median {stats['completion_s_median']:.1f} s, "
+            f"workload reduction {stats['workload_reduction']:.2f}"
+        )
     results["episodes"] = jax.tree.map(np.asarray, episodes)
     results["demo_split"] = {"train": train, "test": test, "operator": who}
     results["wall_s"] = time.perf_counter() - tic

@@ -20,8 +20,10 @@ import dataclasses
 
 import numpy as np
 
-from .config import MODEL_NAMES, FinetuneConfig, FitConfig, LstsqConfig
+from fuzzyjax.config import FitConfig
+from fuzzyjax.families import FAMILIES, family_config
 
+MODEL_NAMES = FAMILIES
 _SIGNAL_BLOCKS = ("accel", "velocity", "position", "const")
 
 
@@ -39,30 +41,17 @@ class ModelSpec:
         size = {"accel": n, "velocity": n, "position": n, "const": 1}
         return np.concatenate([np.arange(start[b], start[b] + size[b]) for b in self.signal])
 
+    def signal_of(self, u):
+        """The blocks of the dynamics signal ``u: (..., 3n+1)`` that this model uses."""
+        return np.asarray(u)[..., self.columns((np.shape(u)[-1] - 1) // 3)]
+
 
 def model_spec(name: str, base: FitConfig) -> ModelSpec:
-    """The spec of model ``name`` (see :data:`MODEL_NAMES`), derived from the IT2 config ``base``.
-
-    The fuzzy baselines keep ``base``'s clustering, LS and fine-tuning settings so that the
-    comparison isolates what each model adds (polynomial consequents, the type-2 interval).
-    """
-    rep = dataclasses.replace
-    if name == "lkv":
-        return ModelSpec(name, rep(base,
-                                   clustering=rep(base.clustering, n_rules=1),
-                                   model=rep(base.model, membership="gauss", degree=0),
-                                   lstsq=LstsqConfig(huber_delta=None, ridge=base.lstsq.ridge),
-                                   finetune=FinetuneConfig(epochs=0)),
-                         signal=("velocity", "position", "const"))
-    if name == "ts":
-        return ModelSpec(name, rep(base, model=rep(base.model, membership="gauss", degree=0)))
-    if name == "pfmb":
-        return ModelSpec(name, rep(base, model=rep(base.model, membership="gauss")))
-    if name == "it2pfmbl":
-        return ModelSpec(name, base)
-    if name == "it2pfmbl_ls":
-        return ModelSpec(name, rep(base, finetune=rep(base.finetune, epochs=0)))
-    raise ValueError(f"model: unknown {name!r}; allowed: {MODEL_NAMES}")
+    """The spec of model ``name`` (see :data:`MODEL_NAMES`): the family's config derived from the
+    IT2 config ``base`` (:func:`fuzzyjax.families.family_config`) and its signal blocks (the
+    linear model has no mass term)."""
+    signal = ("velocity", "position", "const") if name == "lkv" else _SIGNAL_BLOCKS
+    return ModelSpec(name, family_config(name, base), signal=signal)
 
 
 def kelvin_voigt_coefficients(params, n: int):
@@ -71,4 +60,4 @@ def kelvin_voigt_coefficients(params, n: int):
         raise ValueError("params: not an lkv model (1 rule, degree 0, u = [v, x, 1])")
     s = params.scaler
     coef = np.asarray(params.theta[0]) * np.asarray(s.y_scale)[:, None] / np.asarray(s.u_scale)[None, :]
-    return coef[:, n:2 * n], coef[:, :n], coef[:, 2 * n]
+    return coef[:, n : 2 * n], coef[:, :n], coef[:, 2 * n]

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import to_dict
-from .partner import PartnerConfig
+from fuzzyjax.partner.config import PartnerConfig
+from fuzzyjax.schema import to_dict
 
 HEADLINE = ("success_rate", "completion_s_median", "completion_s_p90", "workload_reduction", "n_episodes")
 _SCALARS = HEADLINE + ("path_reduction",)
@@ -39,10 +39,14 @@ def summary(results: dict, config: PartnerConfig) -> dict:
     """The machine-readable summary (module docstring)."""
     main = results[config.models[0]]
     conditions = {name: _condition(results[name]) for name in ("demonstrations", "alone", *config.models)}
-    return {**{k: main[k] for k in HEADLINE}, "partner_model": config.models[0],
-            "conditions": conditions, "wall_s": results["wall_s"],
-            "workload_definition": "engaged operator hand-time (module fuzzyjax.partner_protocol)",
-            "config": to_dict(config)}
+    return {
+        **{k: main[k] for k in HEADLINE},
+        "partner_model": config.models[0],
+        "conditions": conditions,
+        "wall_s": results["wall_s"],
+        "workload_definition": "engaged operator hand-time (module fuzzyjax.partner.protocol)",
+        "config": to_dict(config),
+    }
 
 
 def write_summary(path: Path, results: dict, config: PartnerConfig) -> Path:
@@ -117,13 +121,17 @@ def write_recording(path: Path, record, dt: float, n: int) -> Path:
             base = f"episodes/{i}"
             for part, pos in (("left", record.p_left[i]), ("right", record.p_right[i]), ("block", record.block[i])):
                 rec.log(f"{base}/{part}/path", rr.LineStrips3D([pos], colors=[colors[part]]), static=True)
-                rr.send_columns(f"{base}/{part}/position", indexes=[t],
-                                columns=rr.Points3D.columns(positions=pos).partition(np.ones(len(pos), int)),
-                                recording=rec)
+                rr.send_columns(
+                    f"{base}/{part}/position",
+                    indexes=[t],
+                    columns=rr.Points3D.columns(positions=pos).partition(np.ones(len(pos), int)),
+                    recording=rec,
+                )
             for hand in ("left", "right"):
                 theta = np.asarray(getattr(record, f"theta_{hand}")[i])
-                rr.send_columns(f"{base}/theta/{hand}", indexes=[t], columns=rr.Scalars.columns(scalars=theta),
-                                recording=rec)
+                rr.send_columns(
+                    f"{base}/theta/{hand}", indexes=[t], columns=rr.Scalars.columns(scalars=theta), recording=rec
+                )
         rec.flush()
     finally:
         rr.disconnect(recording=rec)
@@ -138,6 +146,7 @@ def write_partner(out_dir: Path, run: dict, config: PartnerConfig) -> dict:
     files = {"summary": write_summary(out_dir / "summary.json", results, config)}
     files["plots"] = plot_figure4(out_dir, results, records, config)
     if config.record_episodes:
-        files["recording"] = write_recording(out_dir / "episodes.rrd", records[config.models[0]],
-                                             config.scene.control_dt, config.record_episodes)
+        files["recording"] = write_recording(
+            out_dir / "episodes.rrd", records[config.models[0]], config.scene.control_dt, config.record_episodes
+        )
     return files

@@ -26,14 +26,15 @@ import io
 from collections.abc import Callable
 from contextlib import redirect_stdout
 from importlib import resources
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from fuzzyjax.sim.operators import (
+from fuzzyjax.schema import Config, check
+from fuzzyjax.sim.peg_transfer.operators import (
     Obs,
     Style,
     TaskGeometry,
@@ -49,8 +50,10 @@ with redirect_stdout(io.StringIO()):
 
 
 @dataclasses.dataclass(frozen=True)
-class SceneConfig:
+class SceneConfig(Config):
     """Physics, episode length, randomisation of the poses and the grasp rule (SI units)."""
+
+    section: ClassVar[str] = "scene"
 
     dt: float = 0.004  # physics step [s]
     control_dt: float = 0.04  # operator / partner command period ΔT [s]
@@ -67,22 +70,24 @@ class SceneConfig:
     theta_grasp: float = 0.3  # jaws closed on the block below this opening
     grasp_reach: float = 0.008  # hold point to block centre when the jaws close [m]
 
-    def validate(self, path: str = "scene") -> None:
-        def check(ok, name, msg):
-            if not ok:
-                raise ValueError(f"{path}.{name}: {msg}")
-
+    def validate(self) -> None:
         check(0 < self.dt <= 0.01, "dt", f"must be in (0, 0.01], got {self.dt}")
         ratio = self.control_dt / self.dt
-        check(abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1, "control_dt",
-              f"must be a whole multiple of dt={self.dt}, got {self.control_dt}")
+        check(
+            abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1,
+            "control_dt",
+            f"must be a whole multiple of dt={self.dt}, got {self.control_dt}",
+        )
         check(self.duration >= 10 * self.control_dt, "duration", f"too short: {self.duration}")
         for name in ("peg_start", "peg_target"):
             check(len(getattr(self, name)) == 2, name, f"must be (x, y), got {getattr(self, name)}")
         check(len(self.handover) == 3, "handover", f"must be (x, y, z), got {self.handover}")
         check(self.peg_jitter >= 0 and self.handover_jitter >= 0, "peg_jitter", "jitters must be >= 0")
-        check(self.theta_closed < self.theta_grasp < self.theta_open <= 1.4, "theta_grasp",
-              "need theta_closed < theta_grasp < theta_open <= 1.4 (the jaw range)")
+        check(
+            self.theta_closed < self.theta_grasp < self.theta_open <= 1.4,
+            "theta_grasp",
+            "need theta_closed < theta_grasp < theta_open <= 1.4 (the jaw range)",
+        )
         check(self.grasp_reach > 0, "grasp_reach", f"must be > 0, got {self.grasp_reach}")
         check(self.drop_z < self.lift_z, "drop_z", "must be below lift_z")
 
@@ -154,11 +159,11 @@ def _id(model, kind, name: str) -> int:
 @functools.lru_cache(maxsize=4)
 def make_scene(config: SceneConfig) -> Scene:
     """Model plus the task geometry read from it (hold offsets, heights, clearance)."""
-    config.validate()
     m = build_model(config)
     obj = mujoco.mjtObj
-    hold = [tuple(float(v) for v in m.eq_data[_id(m, obj.mjOBJ_EQUALITY, f"{s}_grasp"), 3:6])
-            for s in ("left", "right")]
+    hold = [
+        tuple(float(v) for v in m.eq_data[_id(m, obj.mjOBJ_EQUALITY, f"{s}_grasp"), 3:6]) for s in ("left", "right")
+    ]
     wall = m.geom_size[_id(m, obj.mjOBJ_GEOM, "block_px")]
     hole = float(m.geom_pos[_id(m, obj.mjOBJ_GEOM, "block_px")][0] - wall[0])
     peg = _id(m, obj.mjOBJ_GEOM, "peg_start")
@@ -168,10 +173,16 @@ def make_scene(config: SceneConfig) -> Scene:
     if config.lift_z - rest_z <= peg_top:
         raise ValueError(f"scene.lift_z: the block must clear the pegs (top {peg_top:.3f} m), got {config.lift_z}")
     home = [tuple(float(v) for v in m.body_pos[_id(m, obj.mjOBJ_BODY, f"{s}_home")]) for s in ("left", "right")]
-    geometry = TaskGeometry(hold_left=hold[0], hold_right=hold[1], rest_z=rest_z,
-                            lift_z=config.lift_z, drop_z=config.drop_z,
-                            theta_open=config.theta_open, theta_closed=config.theta_closed,
-                            home_left=home[0])
+    geometry = TaskGeometry(
+        hold_left=hold[0],
+        hold_right=hold[1],
+        rest_z=rest_z,
+        lift_z=config.lift_z,
+        drop_z=config.drop_z,
+        theta_open=config.theta_open,
+        theta_closed=config.theta_closed,
+        home_left=home[0],
+    )
     return Scene(config, m, geometry, home[1], hole - peg_radius)
 
 
@@ -182,7 +193,8 @@ def draw_episodes(config: SceneConfig, key: jax.Array, n: int) -> Episode:
     return Episode(
         peg_start=jnp.asarray(config.peg_start, jnp.float32) + u(k1, (n, 2), config.peg_jitter),
         peg_target=jnp.asarray(config.peg_target, jnp.float32) + u(k2, (n, 2), config.peg_jitter),
-        handover=jnp.asarray(config.handover, jnp.float32) + u(k3, (n, 3), config.handover_jitter))
+        handover=jnp.asarray(config.handover, jnp.float32) + u(k3, (n, 3), config.handover_jitter),
+    )
 
 
 def grasp_update(held, theta_before, theta, hold_point, block, config: SceneConfig):
@@ -217,10 +229,13 @@ class _Addresses(NamedTuple):
 def _addresses(m: mujoco.MjModel) -> _Addresses:
     obj = mujoco.mjtObj
     q = lambda name: int(m.jnt_qposadr[_id(m, obj.mjOBJ_JOINT, name)])
-    return _Addresses(block_q=q("block"), jaw_left=(q("left_jaw_a"), q("left_jaw_b")),
-                      jaw_right=(q("right_jaw_a"), q("right_jaw_b")),
-                      site_left=_id(m, obj.mjOBJ_SITE, "left_grasp"),
-                      site_right=_id(m, obj.mjOBJ_SITE, "right_grasp"))
+    return _Addresses(
+        block_q=q("block"),
+        jaw_left=(q("left_jaw_a"), q("left_jaw_b")),
+        jaw_right=(q("right_jaw_a"), q("right_jaw_b")),
+        site_left=_id(m, obj.mjOBJ_SITE, "left_grasp"),
+        site_right=_id(m, obj.mjOBJ_SITE, "right_grasp"),
+    )
 
 
 def make_rollout(scene: Scene, right: Controller) -> Callable:
@@ -234,48 +249,73 @@ def make_rollout(scene: Scene, right: Controller) -> Callable:
     bq = a.block_q
 
     def observe(d, t, held, episode) -> Obs:
-        return Obs(t=t, p_left=d.site_xpos[a.site_left], p_right=d.site_xpos[a.site_right],
-                   theta_left=d.qpos[a.jaw_left[0]] + d.qpos[a.jaw_left[1]],
-                   theta_right=d.qpos[a.jaw_right[0]] + d.qpos[a.jaw_right[1]],
-                   block=d.qpos[bq:bq + 3], block_vel=d.qvel[bq:bq + 3],
-                   held_left=held[0], held_right=held[1], peg_target=episode.peg_target)
+        return Obs(
+            t=t,
+            p_left=d.site_xpos[a.site_left],
+            p_right=d.site_xpos[a.site_right],
+            theta_left=d.qpos[a.jaw_left[0]] + d.qpos[a.jaw_left[1]],
+            theta_right=d.qpos[a.jaw_right[0]] + d.qpos[a.jaw_right[1]],
+            block=d.qpos[bq : bq + 3],
+            block_vel=d.qvel[bq : bq + 3],
+            held_left=held[0],
+            held_right=held[1],
+            peg_target=episode.peg_target,
+        )
 
     def ctrl(command_left, command_right):
         jaw = lambda th: jnp.stack([th, th]) / 2
-        return jnp.concatenate([command_left[:3] - home_l, jaw(command_left[3]),
-                                command_right[:3] - home_r, jaw(command_right[3])])
+        return jnp.concatenate(
+            [command_left[:3] - home_l, jaw(command_left[3]), command_right[:3] - home_r, jaw(command_right[3])]
+        )
 
     def rollout(episode: Episode, left_style: Style, right_arg: Any, key: jax.Array) -> Record:
         k_left, k_right = jax.random.split(key)
         script = left_script(g, episode.handover)
-        qpos = mx.qpos0.at[bq:bq + 3].set(jnp.concatenate([episode.peg_start, jnp.array([g.rest_z])]))
-        mocap = jnp.stack([jnp.concatenate([episode.peg_start, jnp.zeros(1)]),
-                           jnp.concatenate([episode.peg_target, jnp.zeros(1)])])
+        qpos = mx.qpos0.at[bq : bq + 3].set(jnp.concatenate([episode.peg_start, jnp.array([g.rest_z])]))
+        mocap = jnp.stack(
+            [jnp.concatenate([episode.peg_start, jnp.zeros(1)]), jnp.concatenate([episode.peg_target, jnp.zeros(1)])]
+        )
         open_ = jnp.float32(c.theta_open)
         q_open = qpos.at[jnp.array(a.jaw_left + a.jaw_right)].set(open_ / 2)
         d0 = mjx.make_data(mx).replace(qpos=q_open, mocap_pos=mocap)
         d0 = mjx.forward(mx, d0)
-        carry0 = (d0, jnp.zeros(2, bool), jnp.full(2, open_),
-                  init_hand(home_l, open_, left_style, k_left),
-                  right.init(right_arg, k_right, home_r, open_))
+        carry0 = (
+            d0,
+            jnp.zeros(2, bool),
+            jnp.full(2, open_),
+            init_hand(home_l, open_, left_style, k_left),
+            right.init(right_arg, k_right, home_r, open_),
+        )
 
         def control_step(carry, k):
             d, held, theta_before, left_state, right_state = carry
             obs = observe(d, k * c.control_dt, held, episode)
-            quat = d.qpos[bq + 3:bq + 7]
+            quat = d.qpos[bq + 3 : bq + 7]
             cmd_l, left_state = step_hand(script, left_state, obs, left_style, c.control_dt)
             cmd_r, right_state, phase_r = right.step(right_arg, right_state, obs)
             theta = jnp.stack([obs.theta_left, obs.theta_right])
-            held = jnp.stack([
-                grasp_update(held[0], theta_before[0], theta[0], obs.p_left + hold_l, obs.block, c),
-                grasp_update(held[1], theta_before[1], theta[1], obs.p_right + hold_r, obs.block, c)])
+            held = jnp.stack(
+                [
+                    grasp_update(held[0], theta_before[0], theta[0], obs.p_left + hold_l, obs.block, c),
+                    grasp_update(held[1], theta_before[1], theta[1], obs.p_right + hold_r, obs.block, c),
+                ]
+            )
             d = d.replace(ctrl=ctrl(cmd_l, cmd_r), eq_active=held)
             d = jax.lax.fori_loop(0, c.substeps, lambda _, dd: mjx.step(mx, dd), d)
-            row = Record(p_left=obs.p_left, p_right=obs.p_right, theta_left=obs.theta_left,
-                         theta_right=obs.theta_right, command_left=cmd_l, command_right=cmd_r,
-                         block=obs.block, block_quat=quat,
-                         held_left=held[0], held_right=held[1], phase_left=left_state.phase,
-                         phase_right=phase_r)
+            row = Record(
+                p_left=obs.p_left,
+                p_right=obs.p_right,
+                theta_left=obs.theta_left,
+                theta_right=obs.theta_right,
+                command_left=cmd_l,
+                command_right=cmd_r,
+                block=obs.block,
+                block_quat=quat,
+                held_left=held[0],
+                held_right=held[1],
+                phase_left=left_state.phase,
+                phase_right=phase_r,
+            )
             return (d, held, theta, left_state, right_state), row
 
         _, record = jax.lax.scan(control_step, carry0, jnp.arange(c.n_steps))

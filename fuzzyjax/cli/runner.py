@@ -1,4 +1,4 @@
-"""Training runs from a :class:`~fuzzyjax.run_config.TrainConfig`: what ``fuzzyjax train``,
+"""Training runs from a :class:`~fuzzyjax.cli.run_config.TrainConfig`: what ``fuzzyjax train``,
 ``evaluate`` and ``record`` call.
 
 A run folder (``cfg.output``) holds::
@@ -19,29 +19,30 @@ last saved checkpoint complete (orbax writes a step beside and renames it).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import yaml
 
-from . import checkpoint
-from .config import load_config, to_dict
-from .data import Trials, dynamics_dataset, load_or_simulate, stratified_split
-from .fit import check_data, coefficient_penalty, config_penalty, fit_rules, initial_centres, split_validation
-from .metrics import summary
-from .model import Params, predict
-from .recording import trial_record, write_recording
-from .report import LEVELS
-from .run_config import TrainConfig
-from .train import Batch, TrainState, init_state, is_done, run_epochs
+from fuzzyjax import checkpoint
+from fuzzyjax.cli.run_config import TrainConfig
+from fuzzyjax.fit import check_data, start_fit
+from fuzzyjax.force.data import dynamics_dataset, load_or_simulate, stratified_split
+from fuzzyjax.force.recording import trial_record, write_recording
+from fuzzyjax.force.report import LEVELS
+from fuzzyjax.metrics import summary
+from fuzzyjax.model import Params, predict
+from fuzzyjax.schema import load_config, to_dict
+from fuzzyjax.sim.pressing.trials import Trials
+from fuzzyjax.train import Batch, TrainState, init_state, is_done, run_epochs
 
 METRICS = ("srmse", "smae", "rmse", "nrmse")
 
@@ -60,7 +61,7 @@ class RunResult(NamedTuple):
 
 class Split(NamedTuple):
     """The run's data: ``z (trials, T-1, 9)``, ``u (trials, T-1, 10)``, ``y (trials, T-1, 3)``
-    (see :func:`fuzzyjax.data.dynamics_dataset`) and the training mask ``train (trials,)``."""
+    (see :func:`fuzzyjax.force.data.dynamics_dataset`) and the training mask ``train (trials,)``."""
 
     trials: Trials
     z: np.ndarray
@@ -85,26 +86,19 @@ def load_split(cfg: TrainConfig) -> Split:
     return Split(trials, z, u, y, train)
 
 
-def _training_batch(cfg: TrainConfig, split: Split, key) -> Batch:
-    """The training trials' samples, flattened, with the validation hold-out of
-    :func:`fuzzyjax.fit.fit_rules` (a random ``finetune.val_fraction`` of the samples)."""
-    flat = lambda a: a[split.train].reshape(-1, a.shape[-1])  # noqa: E731
-    z, y, u, w, vw = check_data(flat(split.z), flat(split.y), flat(split.u))
-    penalty = coefficient_penalty(z.shape[1], cfg.fit.model.degree, u.shape[1], config_penalty(cfg.fit, z.dtype))
-    return Batch(z, u, y, *split_validation(w, vw, key, cfg.fit.finetune), penalty=penalty)
-
-
 def initial_state(cfg: TrainConfig, split: Split, progress: bool = False) -> tuple[TrainState, Batch]:
-    """Rule structure and LS initialisation from ``cfg.seed`` (deterministic), as a fresh
-    fine-tuning state, and the training batch."""
-    k_struct, k_val, k_fit, k_train = jax.random.split(jax.random.key(cfg.seed), 4)
-    batch = _training_batch(cfg, split, k_val)
+    """Rule structure and LS initialisation of the training trials from ``cfg.seed``, as a fresh
+    fine-tuning state, and the training batch: the stages of ``fuzzyjax.fit(..., key=cfg.seed)``
+    (:func:`fuzzyjax.fit.start_fit`), so the finished run is that fit's model."""
+    flat = lambda a: a[split.train].reshape(-1, a.shape[-1])
+    z, y, u, w, vw = check_data(flat(split.z), flat(split.y), flat(split.u))
     tic = time.perf_counter()
-    centres0 = initial_centres(batch.z, batch.train_w + batch.val_w, cfg.fit, k_struct)
-    ls_only = dataclasses.replace(cfg.fit, finetune=dataclasses.replace(cfg.fit.finetune, epochs=0))
-    params, _ = fit_rules(batch.z, batch.y, batch.u, batch.train_w, batch.val_w, centres0, k_fit, ls_only)
-    _log(progress, f"train: {params.n_rules} rules, LS initialisation on {batch.z.shape[0]} samples "
-                   f"of {int(split.train.sum())} trials in {time.perf_counter() - tic:.1f} s")
+    params, batch, k_train, _ = start_fit(z, y, u, w, vw, jax.random.key(cfg.seed), cfg.fit)
+    _log(
+        progress,
+        f"train: {params.n_rules} rules, LS initialisation on {batch.z.shape[0]} samples "
+        f"of {int(split.train.sum())} trials in {time.perf_counter() - tic:.1f} s",
+    )
     return init_state(params, batch, k_train, cfg.fit.finetune, cfg.fit.lstsq), batch
 
 
@@ -117,12 +111,20 @@ def _run_piece(state: TrainState, batch: Batch, n_epochs, cfg, ls) -> TrainState
 def _progress_bar(total: int, initial: int, enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, desc="fine-tuning", unit="epoch",
-                disable=not (enabled and sys.stderr.isatty()))
+    return tqdm(
+        total=total, initial=initial, desc="fine-tuning", unit="epoch", disable=not (enabled and sys.stderr.isatty())
+    )
 
 
-def _finetune(cfg: TrainConfig, state: TrainState, batch: Batch, ckpt_dir: Path, config: dict,
-              progress: bool, after_save: Callable[[int], None] | None) -> TrainState:
+def _finetune(
+    cfg: TrainConfig,
+    state: TrainState,
+    batch: Batch,
+    ckpt_dir: Path,
+    config: dict,
+    progress: bool,
+    after_save: Callable[[int], None] | None,
+) -> TrainState:
     """Fine-tune in pieces of ``checkpoint.every`` epochs, saving after each and at the end."""
     fc, ck = cfg.fit.finetune, cfg.checkpoint
     with _progress_bar(fc.epochs, int(state.step), progress) as bar:
@@ -144,19 +146,21 @@ def _check_output(ckpt_dir: Path, resume: bool) -> None:
     if resume and latest is None:
         raise ValueError(f"{ckpt_dir}: no complete checkpoint to resume from")
     if not resume and latest is not None:
-        raise ValueError(f"{ckpt_dir}: holds checkpoints of an earlier run (latest step {latest}); "
-                         "pass --resume to continue it, or choose another output")
+        raise ValueError(
+            f"{ckpt_dir}: holds checkpoints of an earlier run (latest step {latest}); "
+            "pass --resume to continue it, or choose another output"
+        )
 
 
-def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True,
-          after_save: Callable[[int], None] | None = None) -> RunResult:
+def train(
+    cfg: TrainConfig, *, resume: bool = False, progress: bool = True, after_save: Callable[[int], None] | None = None
+) -> RunResult:
     """Run (or with ``resume``, continue) the training run of ``cfg`` in ``cfg.output``.
 
     ``after_save(step)`` is called after each checkpoint of a fine-tuning piece; raising from
     it (e.g. ``KeyboardInterrupt``) stops the run the way Ctrl-C does, with that checkpoint the
     latest. Returns the test metrics of the best parameters.
     """
-    cfg = cfg.validate()
     run_dir = Path(cfg.output)
     ckpt_dir = run_dir / "checkpoints"
     config = to_dict(cfg)
@@ -194,10 +198,12 @@ def test_metrics(params: Params, split: Split) -> dict:
 def format_table(metrics: dict) -> str:
     """Aligned plain-text table of :func:`test_metrics` (``-`` where a level has no test trial)."""
     head = ("depth", "test trials", "SRMSE [N]", "SMAE [N]", "RMSE [N]", "NRMSE")
-    rows = [[scope, str(m["n_test"])] + [f"{m[k]:.4f}" if m["n_test"] else "-" for k in METRICS]
-            for scope, m in metrics.items()]
+    rows = [
+        [scope, str(m["n_test"])] + [f"{m[k]:.4f}" if m["n_test"] else "-" for k in METRICS]
+        for scope, m in metrics.items()
+    ]
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
     return "\n".join([line(head), line(["-" * w for w in widths]), *map(line, rows)])
 
 
@@ -230,8 +236,12 @@ def recorded_trials(levels: np.ndarray, test: np.ndarray, n: int) -> list[int]:
 def _loss_history(run_dir: Path, cfg: TrainConfig, params: Params) -> np.ndarray:
     """``(epochs, 2)`` train / val loss from the latest checkpoint."""
     # the template gives only structure, shapes and dtypes: any data and key will do
-    dummy = Batch(*(jnp.zeros((1, k), params.centres.dtype) for k in (params.n_premise, params.n_signal, params.n_outputs)),
-                  jnp.ones(1), jnp.zeros(1), penalty=jnp.zeros(params.theta.shape[-1], params.centres.dtype))
+    dummy = Batch(
+        *(jnp.zeros((1, k), params.centres.dtype) for k in (params.n_premise, params.n_signal, params.n_outputs)),
+        jnp.ones(1),
+        jnp.zeros(1),
+        penalty=jnp.zeros(params.theta.shape[-1], params.centres.dtype),
+    )
     like = init_state(params, dummy, jax.random.key(0), cfg.fit.finetune, cfg.fit.lstsq)
     return np.asarray(checkpoint.restore_train_state(run_dir / "checkpoints", like).history)
 
@@ -247,10 +257,20 @@ def record(run_dir, out_path=None, *, spawn: bool = False) -> Path:
     for i in recorded_trials(split.trials.depth_level, ~split.train, cfg.record.trials):
         n = split.z.shape[1]
         # the sim's x[..., 2] is the tip height above the surface: depth = -height, 0 out of contact
-        records.append(trial_record(
-            params, split.z[i], split.u[i], split.y[i], name=f"trial_{i:03d}",
-            depth=LEVELS[split.trials.depth_level[i]], t=np.arange(n) * dt, position=x[i, :n],
-            press_depth=np.clip(-x[i, :n, 2], 0.0, None)))
+        records.append(
+            trial_record(
+                params,
+                split.z[i],
+                split.u[i],
+                split.y[i],
+                name=f"trial_{i:03d}",
+                depth=LEVELS[split.trials.depth_level[i]],
+                t=np.arange(n) * dt,
+                position=x[i, :n],
+                press_depth=np.clip(-x[i, :n, 2], 0.0, None),
+            )
+        )
     history = _loss_history(run_dir, cfg, params)
-    return write_recording(out_path or run_dir / "recording.rrd", records, loss_history=history,
-                           spawn=spawn or cfg.record.spawn)
+    return write_recording(
+        out_path or run_dir / "recording.rrd", records, loss_history=history, spawn=spawn or cfg.record.spawn
+    )

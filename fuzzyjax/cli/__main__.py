@@ -1,0 +1,5 @@
+import sys
+
+from fuzzyjax.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,147 @@
+"""Configs of the force experiment: data, the few-shot sweep, the comparison, per-point selection."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import ClassVar, Literal
+
+from fuzzyjax.config import FitConfig, check_size
+from fuzzyjax.force.models import MODEL_NAMES
+from fuzzyjax.polynomial import MAX_DEGREE
+from fuzzyjax.schema import Config, check
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig(Config):
+    """Where the trials come from: ``path`` if it exists, else simulated from ``simulate``
+    (a pressing config) with ``seed`` and saved to ``path``."""
+
+    section: ClassVar[str] = "data"
+
+    path: str = "data/pressing.npz"
+    simulate: str = "configs/pressing.yaml"
+    seed: int = 0
+
+    def validate(self) -> None:
+        check(bool(self.path), "path", "must not be empty")
+
+
+def _check_models(models, batch_size) -> None:
+    check(len(models) > 0, "models", "must not be empty")
+    for m in models:
+        check(m in MODEL_NAMES, "models", f"unknown model {m!r}; allowed: {MODEL_NAMES}")
+    check_size(batch_size, "batch_size")
+
+
+def _check_devices(devices, path: str) -> None:
+    # only >= 1 here: the visible device count is checked when the sweep runs
+    # (fuzzyjax.sweep.point_mesh), since asking JAX at load time would start its backend
+    # before a multi-host job could call jax.distributed.initialize()
+    check(devices is None or devices >= 1, path, f"must be null (all visible devices) or >= 1, got {devices}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ForceSelectConfig(Config):
+    """Per-point selection of the force protocols (:mod:`fuzzyjax.force.select`): ``folds``
+    grouped by trial inside each point's training trials, over ``degrees`` (polynomial models
+    only) x ``ridges``; ``val_trials`` of a fit's training trials stop it early."""
+
+    section: ClassVar[str] = "select"
+
+    folds: int = 3
+    degrees: tuple[int, ...] = (0, 1)
+    ridges: tuple[float, ...] = (1e-3, 1e-1)
+    val_trials: float = 0.2
+
+    def validate(self) -> None:
+        check(2 <= self.folds <= 20, "folds", f"must be in 2..20, got {self.folds}")
+        check(
+            len(self.degrees) > 0 and all(0 <= d <= MAX_DEGREE for d in self.degrees),
+            "degrees",
+            f"must be a non-empty list of degrees in 0..{MAX_DEGREE}, got {list(self.degrees)}",
+        )
+        check(
+            len(self.ridges) > 0 and all(math.isfinite(r) and r > 0 for r in self.ridges),
+            "ridges",
+            f"must be a non-empty list of finite values > 0, got {list(self.ridges)}",
+        )
+        check(0 <= self.val_trials < 1, "val_trials", f"must be in [0, 1), got {self.val_trials}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig(Config):
+    """The few-shot sweep: every fraction x seed x model (see ``experiments/fewshot.py``)."""
+
+    section: ClassVar[str] = "sweep"
+
+    fractions: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9)
+    seeds: int = 10
+    models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl")
+    # sweep points vmapped at once per device (the memory bound); "auto": the most that fit in
+    # the device's free memory by the memory model (fuzzyjax.memory)
+    batch_size: int | Literal["auto"] = "auto"
+    devices: int | None = None  # devices the points are split over; None: all visible, 1: no sharding
+    val_trials: float = 0.0  # fraction of training trials held out for early stopping; 0: sample split
+    select: ForceSelectConfig | None = None  # per-point grouped CV of the settings (then val_trials is select's)
+    output: str = "results/fewshot"
+
+    def validate(self) -> None:
+        check(len(self.fractions) > 0, "fractions", "must not be empty")
+        for f in self.fractions:
+            check(0 < f < 1, "fractions", f"each must be in (0, 1), got {f}")
+        check(self.seeds >= 1, "seeds", f"must be >= 1, got {self.seeds}")
+        check(0 <= self.val_trials < 1, "val_trials", f"must be in [0, 1), got {self.val_trials}")
+        _check_models(self.models, self.batch_size)
+        _check_devices(self.devices, "devices")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustnessConfig(Config):
+    """Corruption of the *training* forces for the robustness column of the comparison."""
+
+    section: ClassVar[str] = "robustness"
+
+    noise_std: float = 0.5  # [N] extra white noise
+    outlier_fraction: float = 0.05
+    outlier_scale: float = 10.0  # [N] outliers are uniform in +-outlier_scale
+
+    def validate(self) -> None:
+        check(self.noise_std >= 0, "noise_std", f"must be >= 0, got {self.noise_std}")
+        check(
+            0 <= self.outlier_fraction < 1,
+            "outlier_fraction",
+            f"must be in [0, 1), got {self.outlier_fraction}",
+        )
+        check(self.outlier_scale >= 0, "outlier_scale", f"must be >= 0, got {self.outlier_scale}")
+
+
+@dataclasses.dataclass(frozen=True)
+class FewshotConfig(Config):
+    data: DataConfig = DataConfig()
+    sweep: SweepConfig = SweepConfig()
+    fit: FitConfig = FitConfig()
+
+    def validate(self) -> None:
+        check(self.fit.clustering.n_rules is not None, "fit.clustering.n_rules", "a sweep needs a fixed rule count")
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareConfig(Config):
+    data: DataConfig = DataConfig()
+    fraction: float = 0.1
+    seeds: int = 10
+    models: tuple[str, ...] = ("lkv", "ts", "pfmb", "it2pfmbl_ls", "it2pfmbl")
+    batch_size: int | Literal["auto"] = "auto"  # as SweepConfig.batch_size
+    devices: int | None = None  # as SweepConfig.devices
+    robustness: RobustnessConfig = RobustnessConfig()
+    select: ForceSelectConfig | None = None  # per-point grouped CV of the settings
+    output: str = "results/compare"
+    fit: FitConfig = FitConfig()
+
+    def validate(self) -> None:
+        check(0 < self.fraction < 1, "fraction", f"must be in (0, 1), got {self.fraction}")
+        check(self.seeds >= 1, "seeds", f"must be >= 1, got {self.seeds}")
+        _check_models(self.models, self.batch_size)
+        _check_devices(self.devices, "devices")
+        check(self.fit.clustering.n_rules is not None, "fit.clustering.n_rules", "a sweep needs a fixed rule count")

@@ -1,0 +1,94 @@
+"""The force experiment's data: trials loaded or simulated, stratified splits by trial, the
+dynamics data set ``z, u, y`` of the paper's model, and corrupted training forces."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fuzzyjax.sim.pressing.trials import Trials
+
+
+def stratified_split(levels: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """Training mask ``(trials,)`` bool: ``round(fraction * trials)`` trials (at least 1, at most
+    ``trials - 1``), allocated over the depth levels in proportion to their sizes (largest
+    remainder, ties broken at random), drawn from ``seed``. The rest is the test set."""
+    levels = np.asarray(levels)
+    n = levels.size
+    if not 0 < fraction < 1:
+        raise ValueError(f"fraction: must be in (0, 1), got {fraction}")
+    if n < 2:
+        raise ValueError(f"levels: need at least 2 trials to split, got {n}")
+    rng = np.random.default_rng(seed)
+    n_train = min(max(1, round(fraction * n)), n - 1)
+    groups = np.unique(levels)
+    sizes = np.array([(levels == g).sum() for g in groups])
+    share = n_train * sizes / n
+    alloc = np.floor(share).astype(int)
+    order = np.lexsort((rng.permutation(groups.size), -(share - alloc)))
+    alloc[order[: n_train - alloc.sum()]] += 1
+    mask = np.zeros(n, bool)
+    for g, k in zip(groups, alloc):
+        mask[rng.choice(np.flatnonzero(levels == g), size=k, replace=False)] = True
+    return mask
+
+
+def validation_split(train_mask: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """Validation mask ``(trials,)``: ``round(fraction * n_train)`` of the training trials, drawn
+    from ``seed`` (none when that rounds to 0, e.g. with fewer than 3 training trials)."""
+    train = np.flatnonzero(train_mask)
+    k = min(round(fraction * train.size), train.size - 1)
+    mask = np.zeros(np.shape(train_mask), bool)
+    if k > 0:
+        mask[np.random.default_rng(seed).choice(train, size=k, replace=False)] = True
+    return mask
+
+
+def validation_masks(train_masks: np.ndarray, fraction: float) -> np.ndarray:
+    """:func:`validation_split` of every point's training mask ``(P, trials)``, point ``i``
+    seeded by ``10_000 + i``: the early-stopping trials of a sweep's points."""
+    return np.stack([validation_split(m, fraction, 10_000 + i) for i, m in enumerate(train_masks)])
+
+
+def dynamics_dataset(trials: Trials):
+    """The learner's view of ``trials``: premise, signal and target per sample, by trial.
+
+    Returns ``z: (trials, T-1, 3n)``, ``u: (trials, T-1, 3n+1)`` (see
+    :func:`fuzzyjax.dynamics_inputs`) and ``y: (trials, T-1, m)`` the measured force at ``k``.
+    """
+    import jax
+
+    from fuzzyjax.polynomial import dynamics_inputs
+
+    z, u = jax.vmap(lambda x, v: dynamics_inputs(x, v, trials.dt))(trials.x, trials.v)
+    return np.asarray(z), np.asarray(u), np.asarray(trials.force[:, :-1])
+
+
+def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -> Trials:
+    """Trials from ``path``; if it does not exist, simulate them from the pressing config
+    ``simulate_config`` with ``seed`` and save them there first."""
+    path = Path(path)
+    if path.exists():
+        return Trials.load(path)
+    from fuzzyjax.schema import load_config
+    from fuzzyjax.sim import PressingConfig, simulate
+
+    config = load_config(PressingConfig, simulate_config)
+    trials = simulate(config, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    trials.save(path)
+    return trials
+
+
+def corrupt_forces(
+    y: np.ndarray, seed: int, noise_std: float, outlier_fraction: float, outlier_scale: float
+) -> np.ndarray:
+    """A copy of ``y: (..., m)`` with extra white noise (``noise_std``) and a fraction of samples
+    replaced by gross outliers: every axis of an outlier sample gets an offset uniform in
+    ``±outlier_scale``. For the robustness study (training targets only)."""
+    rng = np.random.default_rng(seed)
+    out = y + noise_std * rng.standard_normal(y.shape)
+    hit = rng.uniform(size=y.shape[:-1]) < outlier_fraction
+    out[hit] += rng.uniform(-outlier_scale, outlier_scale, (hit.sum(), y.shape[-1]))
+    return out.astype(y.dtype)

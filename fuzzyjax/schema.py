@@ -1,0 +1,191 @@
+"""The one configuration system: a base class for frozen config dataclasses that validate when
+they are built, one error type and a strict loader from nested dicts and YAML files.
+
+Every config error is a :class:`ConfigError` (a ``ValueError``) whose message starts with the
+dotted key path, e.g. ``"fit.clustering.n_rules: must be null or in 1..256, got 0"``. A config
+built in Python names its own section (``"clustering.n_rules: ..."``); one loaded by
+:func:`from_dict` or :func:`load_config` names the path from the file's root.
+
+Frozen dataclasses rather than pydantic: both are hashable static arguments of ``jax.jit``, but
+pydantic's ``model_copy(update=...)``, its way to derive a variant of a config (which the
+baselines and the selection do all the time), skips validation, while ``dataclasses.replace``
+runs ``__post_init__``; and the one-line ``key.path: message`` errors take a few lines here.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, ClassVar
+
+
+class ConfigError(ValueError):
+    """A bad config value; ``str(err)`` is ``"<key path>: <what is wrong>"``.
+
+    ``key`` is the path relative to the config object that raised it."""
+
+    def __init__(self, key: str, message: str, prefix: str = ""):
+        self.key, self.message = key, message
+        where = ".".join(p for p in (prefix, key) if p)
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+def check(cond: bool, key: str, message: str) -> None:
+    """Raise :class:`ConfigError` ``key: message`` unless ``cond``."""
+    if not cond:
+        raise ConfigError(key, message)
+
+
+def bounded(default, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, doc: str = ""):
+    """A dataclass field whose value must lie in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    return dataclasses.field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "doc": doc})
+
+
+def _check_bounds(obj) -> None:
+    for f in dataclasses.fields(obj):
+        if "lo" not in f.metadata:
+            continue
+        value, lo, hi = getattr(obj, f.name), f.metadata["lo"], f.metadata["hi"]
+        if f.metadata["lo_open"]:
+            check(value > lo, f.name, f"must be > {lo:g}, got {value:g}")
+        check(value >= lo, f.name, f"must be >= {lo:g}, got {value:g}")
+        check(value <= hi, f.name, f"must be <= {hi:g}, got {value:g}")
+
+
+class Config:
+    """Base of every config dataclass: bounds of :func:`bounded` fields, then :meth:`validate`,
+    run when the object is built (``dataclasses.replace`` included).
+
+    ``section``: the key path that errors of a config built directly start with."""
+
+    section: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        try:
+            _check_bounds(self)
+            self.validate()
+        except ConfigError as err:
+            raise ConfigError(err.key, err.message, self.section) from None
+
+    def validate(self) -> None:
+        """Cross-field checks; raise through :func:`check` with keys relative to this object."""
+
+
+def _convert(tp: Any, value: Any, path: str) -> Any:
+    """Check/convert one YAML value against a dataclass field type, naming ``path`` on error."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, path)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None:
+            check(type(None) in args, path, "must not be null")
+            return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) == 1:
+            return _convert(inner[0], value, path)
+        for alt in inner:  # the first alternative that accepts the value (int | "auto")
+            try:
+                return _convert(alt, value, path)
+            except ValueError:
+                pass
+        names = [
+            " or ".join(map(repr, typing.get_args(a))) if typing.get_origin(a) is typing.Literal else a.__name__
+            for a in inner
+        ]
+        check(False, path, f"must be {' or '.join(names)}, got {value!r}")
+    if origin is typing.Literal:
+        check(value in typing.get_args(tp), path, f"must be one of {list(typing.get_args(tp))}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        check(isinstance(value, (list, tuple)), path, f"must be a list, got {type(value).__name__}")
+        if Ellipsis not in args:
+            check(len(value) == len(args), path, f"must be a list of {len(args)} values, got {list(value)!r}")
+            return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(_convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+    if tp is float:
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        check(number and math.isfinite(value), path, f"must be a finite number, got {value!r}")
+        return float(value)
+    if tp is int or tp is bool or tp is str:
+        ok = isinstance(value, tp) and (tp is bool or not isinstance(value, bool))
+        check(ok, path, f"must be {tp.__name__}, got {value!r}")
+        return value
+    raise TypeError(f"{path}: unsupported field type {tp!r}")
+
+
+def from_dict(cls, data: Any, path: str = ""):
+    """Build the config dataclass ``cls`` from a nested mapping, refusing unknown keys, wrong
+    types and invalid values with a :class:`ConfigError` that names the dotted key path."""
+    where = path or "<root>"
+    data = {} if data is None else data
+    check(isinstance(data, Mapping), where, f"must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    check(not unknown, where, f"unknown key(s) {unknown}; allowed: {sorted(names)}")
+    kwargs = {k: _convert(hints[k], v, f"{path}.{k}" if path else k) for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        raise ConfigError(err.key, err.message, path) from None
+
+
+def to_dict(obj) -> dict:
+    """Plain nested dict of a config dataclass (tuples as lists), for YAML/JSON output."""
+
+    def plain(v):
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
+
+    return plain(dataclasses.asdict(obj))
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``key.path=value`` overrides (values parsed as YAML) to a nested dict, in place."""
+    import yaml
+
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("--set", f"{item!r}: expected key.path=value")
+        node = data
+        *parents, leaf = key.split(".")
+        for i, part in enumerate(parents):
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError("--set", f"{item!r}: {'.'.join(parents[: i + 1])} is not a mapping")
+        node[leaf] = yaml.safe_load(raw)
+    return data
+
+
+def load_config(cls, source: str | Path | Mapping | None = None, overrides: list[str] | tuple[str, ...] = ()):
+    """The config ``cls`` from a YAML file, a nested mapping or ``None`` (the defaults), with
+    ``key.path=value`` ``overrides`` applied; an instance of ``cls`` is returned as it is."""
+    if isinstance(source, cls) and not overrides:
+        return source
+    if isinstance(source, cls):
+        source = to_dict(source)
+    data = load_yaml(source) if isinstance(source, (str, Path)) else copy.deepcopy(dict(source or {}))
+    return from_dict(cls, apply_overrides(data, list(overrides)))
+
+
+def load_yaml(path: str | Path) -> dict:
+    """Read a YAML mapping; a missing file or a syntax error is a :class:`ConfigError` naming the file."""
+    import yaml
+
+    p = Path(path)
+    check(p.is_file(), str(p), "config file not found")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(str(p), f"not valid YAML ({err})") from None
+    check(data is None or isinstance(data, dict), str(p), f"must hold a mapping, got {type(data).__name__}")
+    return {} if data is None else data

@@ -1,0 +1,314 @@
+"""MJX finger-pressing simulator: an H-Man-like robot scanning and pressing a silicone block.
+
+Model (``assets/pressing.xml``): carriages on slide joints x, y and a pressing axis z, each
+driven by a position servo (``gravcomp`` on, masses from the config); a finger with a
+spherical tip below a 6-axis F/T site.  The joint coordinates are the tip's position
+``q = (x, y, h)`` with ``h`` the height of the tip's lowest point above the block surface
+(z = 0), so the penetration is ``pen = -h``.
+
+The contact model: :mod:`fuzzyjax.sim.pressing.contact`.
+
+Sensor: ``force`` is the F/T reading, the wrench the finger applies to the sensor,
+``-(parent→finger force)`` = contact force − finger mass · (acceleration − gravity): pressing
+gives positive ``Fz``, and out of contact it reads the finger weight ``-m g`` plus inertia.
+``contact_force`` is the exact noise-free contact force on the tip, recovered from the same
+sensor and the site's accelerometer.  White noise, a per-trial bias and drift are added after
+the physics.  Samples are taken every ``sample_dt``; sample ``k`` is the state at ``k·ΔT`` and
+the sensor values of the forward pass at that state.
+
+Everything runs in one ``jax.jit(jax.vmap(trial))`` over a ``lax.scan`` of ``mjx.step``, in
+chunks of ``physics.chunk_size`` trials through the same compiled function.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import json
+from collections.abc import Callable
+from contextlib import redirect_stdout
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from fuzzyjax.schema import load_config
+from fuzzyjax.sim.batching import run_in_chunks
+from fuzzyjax.sim.pressing.config import PressingConfig
+from fuzzyjax.sim.pressing.contact import (
+    IMP_D0,
+    IMP_DW,
+    IMP_WIDTH_FACTOR,
+    Calibration,
+    Material,
+    build_model,
+    calibrate,
+    contact_solref,
+    material_factor,
+    model_ids,
+)
+from fuzzyjax.sim.pressing.trials import Trials
+
+with redirect_stdout(io.StringIO()):
+    # mjx prints "Failed to import warp" on stdout; the JAX implementation is used either way.
+    from mujoco import mjx
+
+
+class Trajectory(NamedTuple):
+    """Per-trial commanded trajectory parameters (leaves get a leading trial axis)."""
+
+    level: jax.Array  # int, 0 shallow / 1 medium / 2 deep
+    depth: jax.Array  # commanded depth [m]
+    start: jax.Array  # (2,) press point [m]
+    end: jax.Array  # (2,) end of the scan [m]
+    press_time: jax.Array  # [s]
+    lift_time: jax.Array  # [s]
+    weave_amplitude: jax.Array  # [m], perpendicular to the scan line
+    weave_frequency: jax.Array  # [Hz]
+    wobble_amplitude: jax.Array  # fraction of the depth
+    wobble_frequency: jax.Array  # [Hz]
+
+
+class Rollout(NamedTuple):
+    """Noise-free output of one trial, ``T`` samples: tip position, velocity, F/T, contact."""
+
+    x: jax.Array  # (T, 3)
+    v: jax.Array  # (T, 3)
+    ft: jax.Array  # (T, 3) F/T force reading without sensor noise
+    contact: jax.Array  # (T, 3)
+
+
+# --------------------------------------------------------------------------- model
+
+
+# --------------------------------------------------------------------------- material
+
+
+# --------------------------------------------------------------------------- trials
+
+
+def sample_trials(config: PressingConfig, key: jax.Array) -> tuple[Trajectory, Material]:
+    """Per-trial trajectory and material parameters, leaves of shape ``(trials, ...)``.
+
+    Trials are ordered by level: ``per_level`` shallow, then medium, then deep.  Each trial
+    draws from its own key ``fold_in(key, i)``, so trial ``i`` is the same whatever the
+    chunking.
+    """
+    c, p, b = config, config.pressing, config.block
+    n = c.n_trials
+    level = jnp.repeat(jnp.arange(3), c.trials.per_level)
+    half = jnp.array([b.size_x / 2, b.size_y / 2]) - b.scan_margin - p.weave_amplitude[1]
+
+    def one(i, lvl):
+        k = jax.random.split(jax.random.fold_in(key, i), 12)
+        u = lambda kk, lohi: jax.random.uniform(kk, (), minval=lohi[0], maxval=lohi[1])
+        depth = jnp.asarray(p.depths)[lvl] * (1.0 + p.depth_jitter * jax.random.uniform(k[0], (), minval=-1, maxval=1))
+        start = jax.random.uniform(k[1], (2,), minval=-half, maxval=half)
+        press_time, lift_time = u(k[2], p.press_time), u(k[3], p.lift_time)
+        angle = jax.random.uniform(k[4], (), maxval=2 * jnp.pi)
+        direction = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+        length = u(k[5], p.scan_speed) * (c.trials.duration - press_time - lift_time)
+        # Turn back along an axis that would leave the scan area; clip what is still outside.
+        end = start + length * direction
+        direction = jnp.where(jnp.abs(end) > half, -direction, direction)
+        end = jnp.clip(start + length * direction, -half, half)
+        traj = Trajectory(
+            level=lvl,
+            depth=depth,
+            start=start,
+            end=end,
+            press_time=press_time,
+            lift_time=lift_time,
+            weave_amplitude=u(k[6], p.weave_amplitude),
+            weave_frequency=u(k[7], p.weave_frequency),
+            wobble_amplitude=u(k[8], p.wobble_amplitude),
+            wobble_frequency=u(k[9], p.wobble_frequency),
+        )
+        m = c.material
+        s_scale = jnp.exp(m.stiffness_spread * jax.random.normal(k[10], ()))
+        d_scale = jnp.exp(m.damping_spread * jax.random.normal(k[11], ()))
+        mat = Material(
+            force_ref=m.force_ref * s_scale,
+            depth_ref=jnp.float32(m.depth_ref),
+            exponent=jnp.float32(m.exponent),
+            damping=m.damping * d_scale,
+            friction=jnp.float32(m.friction),
+            stiffness_scale=s_scale,
+            damping_scale=d_scale,
+        )
+        return traj, mat
+
+    return jax.vmap(one)(jnp.arange(n), level)
+
+
+def _ramp(tau, xp):
+    """Smooth 0 → 1 on tau ∈ [0, 1] with zero slope at both ends."""
+    return 0.5 - 0.5 * xp.cos(np.pi * xp.clip(tau, 0.0, 1.0))
+
+
+def command(traj: Trajectory, t, duration: float, approach_height: float, xp=jnp):
+    """Commanded tip position (3,) at time ``t`` for one trial.
+
+    Approach from ``approach_height`` above the start point down to the depth over
+    ``press_time``; scan to ``end`` (smooth speed profile, sinusoidal weave across the line,
+    depth wobble) while pressed; lift back over ``lift_time``.
+    """
+    h0 = approach_height
+    scan_start, scan_end = traj.press_time, duration - traj.lift_time
+    tau = xp.clip((t - scan_start) / (scan_end - scan_start), 0.0, 1.0)
+    envelope = xp.sin(np.pi * tau)  # weave and wobble fade in and out with the scan
+    phase = 2 * np.pi * (t - scan_start)
+    depth = traj.depth * (1.0 + traj.wobble_amplitude * envelope * xp.sin(phase * traj.wobble_frequency))
+    pressed = _ramp(t / traj.press_time, xp) - _ramp((t - scan_end) / traj.lift_time, xp)
+    z = h0 - (h0 + depth) * pressed
+    line = traj.end - traj.start
+    normal = xp.stack([-line[1], line[0]]) / (xp.sqrt(line[0] ** 2 + line[1] ** 2) + 1e-9)
+    weave = traj.weave_amplitude * envelope * xp.sin(phase * traj.weave_frequency)
+    xy = traj.start + line * _ramp(tau, xp) + normal * weave
+    return xp.concatenate([xy, xp.atleast_1d(z)])
+
+
+# --------------------------------------------------------------------------- rollout
+
+
+class Simulator(NamedTuple):
+    """Everything compiled once per config: the MuJoCo model, its MJX copy and the rollout.
+
+    ``rollout(traj, material) -> Rollout`` takes one trial's parameters; ``batched`` is
+    ``jax.jit(jax.vmap(rollout))`` over a leading trial axis.
+    """
+
+    config: PressingConfig
+    model: mujoco.MjModel
+    calibration: Calibration
+    rollout: Callable[[Trajectory, Material], Rollout]
+    batched: Callable[[Trajectory, Material], Rollout]
+
+
+def make_simulator(config) -> Simulator:
+    """Build the model, calibrate it and define the (jitted, vmapped) rollout.
+
+    Cached per config, so repeated ``simulate`` calls with one config compile once.
+    """
+    return _make_simulator(load_config(PressingConfig, config))
+
+
+@functools.lru_cache(maxsize=8)
+def _make_simulator(config: PressingConfig) -> Simulator:
+    model = build_model(config)
+    calib = calibrate(model, config)
+    calib_j = Calibration(*(jnp.asarray(a, jnp.float32) for a in calib))
+    block, i_force, i_acc = model_ids(model)
+    finger_mass = float(model.body_mass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "finger")])
+    mx = mjx.put_model(model)
+    dt, decim, n_samples = config.physics.dt, config.decimation, config.n_samples
+    duration, h0 = config.trials.duration, config.pressing.approach_height
+
+    def physics_step(d, t, traj, material):
+        x, y, pen = d.qpos[0], d.qpos[1], -d.qpos[2]
+        solref = contact_solref(calib_j, material, material_factor(config, x, y, pen), pen)
+        m_t = mx.replace(geom_solref=mx.geom_solref.at[block].set(solref))
+        d = d.replace(ctrl=command(traj, t, duration, h0))
+        return mjx.step(m_t, d)
+
+    def rollout(traj: Trajectory, material: Material) -> Rollout:
+        q0 = command(traj, 0.0, duration, h0)  # start at rest on the first command: no kick
+        d0 = mjx.make_data(mx).replace(qpos=q0, ctrl=q0)
+
+        def sample(d, k):
+            t0 = k * (decim * dt)
+
+            def inner(carry, j):
+                dd, record = carry
+                stepped = physics_step(dd, t0 + j * dt, traj, material)
+                # ``stepped.sensordata`` is the forward pass at ``dd``'s state: record them
+                # together, at the first step of the sample interval.  A select, not a second
+                # copy of the step, keeps a single mjx.step in the compiled program.
+                ft_site = stepped.sensordata[i_force : i_force + 3]
+                acc = stepped.sensordata[i_acc : i_acc + 3]
+                now = (dd.qpos, dd.qvel, -ft_site, finger_mass * acc - ft_site)
+                record = jax.tree.map(lambda a, b: jnp.where(j == 0, a, b), now, record)
+                return (stepped, record), None
+
+            empty = (d.qpos, d.qvel, jnp.zeros(3), jnp.zeros(3))
+            (d_next, record), _ = jax.lax.scan(inner, (d, empty), jnp.arange(decim))
+            return d_next, record
+
+        _, (x, v, ft, contact) = jax.lax.scan(sample, d0, jnp.arange(n_samples))
+        return Rollout(x=x, v=v, ft=ft, contact=contact)
+
+    return Simulator(config, model, calib, rollout, jax.jit(jax.vmap(rollout)))
+
+
+def sensor_model(config: PressingConfig, ft: jax.Array, key: jax.Array) -> jax.Array:
+    """Noisy F/T reading (trials, T, 3): white noise + per-trial bias + per-trial linear drift.
+
+    Trial ``i`` uses ``fold_in(key, i)``, independent of chunking.
+    """
+    s = config.sensor
+    trials, samples, _ = ft.shape
+    t = jnp.arange(samples) * config.physics.sample_dt
+
+    def one(i, f):
+        k1, k2, k3 = jax.random.split(jax.random.fold_in(key, i), 3)
+        bias = s.bias_std * jax.random.normal(k1, (3,))
+        drift = s.drift_std * jax.random.normal(k2, (3,))
+        noise = s.noise_std * jax.random.normal(k3, f.shape)
+        return f + bias + drift * t[:, None] + noise
+
+    return jax.vmap(one)(jnp.arange(trials), ft)
+
+
+def run_batched(sim: Simulator, traj: Trajectory, material: Material, chunk_size: int | None = None) -> Rollout:
+    """Run all trials through ``sim.batched`` in chunks of equal size (one compilation).
+
+    Each chunk is split over the local devices when its size allows; the last one is padded
+    (:func:`fuzzyjax.sim.batching.run_in_chunks`).  Returns NumPy arrays of shape (trials, T, 3).
+    """
+    return run_in_chunks(
+        sim.batched,
+        (traj, material),
+        chunk_size or sim.config.physics.chunk_size,
+        label="simulate",
+        unit="trials",
+    )
+
+
+def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = None) -> Trials:
+    """Simulate the pressing data set of ``config`` (path, dict or ``PressingConfig``).
+
+    Returns ``Trials`` with ``x, v, force, contact_force: (trials, T, 3)``, ``depth_level``,
+    ``dt = sample_dt`` and per-trial ground-truth ``material_*``.  Same key → same data.
+    Pass a ``simulator`` from ``make_simulator`` to reuse its compiled function.
+    """
+    from fuzzyjax import __version__
+
+    config = load_config(PressingConfig, config)
+    sim = simulator if simulator is not None else make_simulator(config)
+    if sim.config != config:
+        raise ValueError("simulator was built for a different config")
+    key = jax.random.key(key) if isinstance(key, int) else key
+    k_trials, k_sensor = jax.random.split(key)
+    traj, material = sample_trials(config, k_trials)
+    out = run_batched(sim, traj, material)
+    force = np.asarray(sensor_model(config, jnp.asarray(out.ft), k_sensor))
+    materials = {name: np.asarray(getattr(material, name)) for name in Material._fields}
+    metadata = json.dumps(
+        {
+            "config": config.to_dict(),
+            "fuzzyjax_version": __version__,
+            "calibration": {"solimp": [IMP_D0, IMP_DW, IMP_WIDTH_FACTOR * config.max_depth, 0.5, 2.0]},
+        }
+    )
+    return Trials(
+        x=out.x,
+        v=out.v,
+        force=force,
+        depth_level=np.asarray(traj.level, np.int32),
+        dt=config.physics.sample_dt,
+        contact_force=out.contact,
+        material=materials,
+        metadata=metadata,
+    )

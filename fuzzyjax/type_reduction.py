@@ -1,0 +1,182 @@
+"""Type reductions of the IT2 firing interval: the b-weighted mean (paper eq. 4), Nie–Tan and
+exact Karnik–Mendel, selected by name through :data:`REDUCERS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+
+def _b_weighted(params, log_lo, log_hi, y_rules):
+    # log(w_lo * b + w_hi * (1 - b)), eq. (4), then normalise over rules (softmax = eps-free ratio)
+    log_w = jnp.logaddexp(
+        log_lo[:, None] + jax.nn.log_sigmoid(params.raw_b),
+        log_hi[:, None] + jax.nn.log_sigmoid(-params.raw_b),
+    )
+    return jnp.sum(jax.nn.softmax(log_w, axis=0) * y_rules, axis=0)
+
+
+def _nie_tan(params, log_lo, log_hi, y_rules):
+    # Nie & Tan (2008): centre of the firing interval; b fixed at 1/2
+    w = jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))
+    return jnp.sum(w[:, None] * y_rules, axis=0)
+
+
+def _km_centre(params, log_lo, log_hi, y_rules):
+    y_l, y_r = _km_one(log_lo, log_hi, y_rules)
+    return 0.5 * (y_l + y_r)
+
+
+REDUCERS: dict[str, Callable] = {"b_weighted": _b_weighted, "nie_tan": _nie_tan, "km": _km_centre}
+TYPE_REDUCTIONS = tuple(REDUCERS)
+
+
+_KM_LANES = 8  # rules per lane block of the masked sums (one AVX2 vector of float32)
+
+
+_KM_CHUNK_VALUES = 16384  # rule values per CPU chunk: 64 KiB per float32 array, the chunk's arrays stay in L2
+
+
+def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: float = 1e-30):
+    """Exact Karnik–Mendel type reduction: the output interval ``[y_l, y_r]``.
+
+    ``w_lower, w_upper, y: (..., R)`` (any leading batch dims; ``0 <= w_lower <= w_upper``).
+    Returns ``(y_l, y_r)``, each ``(...)``.
+
+    The KM iteration itself (Mendel 2017, Sec. 7.3), vectorised over samples: ``y_l`` is the root
+    of ``g(t) = sum_i w_i(t) (y_i - t)`` with ``w_i(t) = w_upper`` for ``y_i <= t`` and
+    ``w_lower`` otherwise (a rule with ``y_i = t`` does not move the mean, so ties need no
+    split); ``t <- centroid(w(t))`` is Newton's method on this decreasing piecewise-linear ``g``.
+    From the centroid of ``(w_lower + w_upper) / 2`` every step that lowers ``t`` shrinks the set
+    ``{y_i <= t}``, so it stops, exactly at the fixed point, after at most ``R + 1`` improving
+    steps (typically 2–3); a sample is done at the first step that does not lower ``t``
+    (``y_r`` likewise upwards with ``{y_i >= t}``). No sort (XLA:CPU runs a sort with a scalar
+    comparator per comparison) and ``O(R)`` per step instead of the ``O(R^2)`` of trying every
+    rule as the switch point, which XLA:CPU stopped vectorising beyond 16 rules (8 s at 64 rules
+    and 10^6 samples). Two layout choices, both measured on CPU (docs/performance.md): the rules
+    are reduced as ``(R / 8, 8)`` blocks, first over the blocks with 8 lanes kept (XLA:CPU emits
+    that as AVX2 vector adds; the flat reduction over the minor rule axis came out scalar, 2x
+    slower at 64 rules), and on CPU the samples go through the while loop in chunks of 16384 / R
+    (a chunk's arrays stay in cache, and each chunk stops at its own slowest sample; on GPU all
+    samples run in one loop). Gradients: a custom JVP with the final switch sets held fixed
+    (piecewise the same function).
+    """
+    dtype = jnp.result_type(w_lower, w_upper, y)
+    w_lower, w_upper, y = (a.astype(dtype) for a in jnp.broadcast_arrays(w_lower, w_upper, y))
+    return _km_interval(w_lower, w_upper, y, eps)
+
+
+def _km_sums(upper_l, upper_r, w_lower, w_upper, y):
+    # numerator and denominator of both ends: [y_i <= t_l] / [y_i >= t_r] -> w_upper
+    lo_y, hi_y = w_lower * y, w_upper * y
+    return (
+        jnp.where(upper_l, hi_y, lo_y).sum(-1),
+        jnp.where(upper_l, w_upper, w_lower).sum(-1),
+        jnp.where(upper_r, hi_y, lo_y).sum(-1),
+        jnp.where(upper_r, w_upper, w_lower).sum(-1),
+    )
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _km_interval(w_lower, w_upper, y, eps):
+    batch, n_rules = y.shape[:-1], y.shape[-1]
+    flat = [a.reshape(-1, n_rules) for a in (w_lower, w_upper, y)]
+    # CPU: cache-sized chunks one after another; GPU: all samples in one loop (a loop over
+    # small chunks would run them one at a time on the device)
+    t_l, t_r = jax.lax.platform_dependent(*flat, cpu=partial(_km_chunked, eps=eps), default=partial(_km_whole, eps=eps))
+    return t_l.reshape(batch), t_r.reshape(batch)
+
+
+def _lane_blocks(a):
+    # (n, R) -> (n, ceil(R / lanes), lanes); zero-weight padding rules add 0 to every sum
+    # (no -1 in the shape: it cannot be inferred for zero samples)
+    blocks = -(-a.shape[1] // _KM_LANES)
+    return jnp.pad(a, ((0, 0), (0, -a.shape[1] % _KM_LANES))).reshape(a.shape[0], blocks, _KM_LANES)
+
+
+def _km_whole(lo, hi, y, eps):
+    return _km_loop(*map(_lane_blocks, (lo, hi, y)), y.shape[1], eps)
+
+
+def _km_chunked(lo, hi, y, eps):
+    n, n_rules = y.shape
+    chunk = min(n, max(1, _KM_CHUNK_VALUES // (-(-n_rules // _KM_LANES) * _KM_LANES)))
+
+    def body(i, out):
+        # the last chunk is shifted back to end at n (its overlap is computed twice, to the
+        # same values): slicing the inputs in place, where padding the sample axis copied them
+        # all (+30 ns per sample at 16 rules, +110 ns at 64, 10^6 samples on CPU)
+        start = jnp.minimum(i * chunk, n - chunk)
+        ends = _km_whole(*(jax.lax.dynamic_slice_in_dim(a, start, chunk) for a in (lo, hi, y)), eps)
+        return tuple(jax.lax.dynamic_update_slice_in_dim(o, t, start, 0) for o, t in zip(out, ends))
+
+    empty = jnp.zeros(n, y.dtype)
+    return jax.lax.fori_loop(0, -(-n // chunk), body, (empty, empty)) if n else (empty, empty)
+
+
+def _km_loop(lo, hi, y, n_rules, eps):
+    # lo, hi, y: (chunk, R / lanes, lanes)
+    zero = jnp.zeros((), y.dtype)
+    lo_y, hi_y = lo * y, hi * y
+
+    def add(a, b):
+        return tuple(p + q for p, q in zip(a, b))
+
+    def step(t_l, t_r):
+        up_l, up_r = y <= t_l[:, None, None], y >= t_r[:, None, None]
+        sums = (
+            jnp.where(up_l, hi_y, lo_y),
+            jnp.where(up_l, hi, lo),
+            jnp.where(up_r, hi_y, lo_y),
+            jnp.where(up_r, hi, lo),
+        )
+        # over the blocks first (8 lanes kept: vectorised), then over the lanes; one variadic
+        # reduce each, so that no (chunk, R) selection is stored
+        sums = jax.lax.reduce(sums, (zero,) * 4, add, (1,))
+        num_l, den_l, num_r, den_r = jax.lax.reduce(sums, (zero,) * 4, add, (1,))
+        return num_l / (den_l + eps), num_r / (den_r + eps)
+
+    def cond(state):
+        it, _, _, done = state
+        return (it < n_rules + 2) & ~jnp.all(done)
+
+    def body(state):
+        it, t_l, t_r, _ = state
+        new_l, new_r = step(t_l, t_r)
+        lower, higher = new_l < t_l, new_r > t_r  # False for NaN: the loop ends
+        return it + 1, jnp.where(lower, new_l, t_l), jnp.where(higher, new_r, t_r), ~(lower | higher)
+
+    mid = lo + hi
+    t0 = (mid * y).sum((1, 2)) / (mid.sum((1, 2)) + eps)
+    _, t_l, t_r, _ = jax.lax.while_loop(cond, body, (0, t0, t0, jnp.zeros(t0.shape, bool)))
+    return t_l, t_r
+
+
+@_km_interval.defjvp
+def _km_interval_jvp(eps, primals, tangents):
+    w_lower, w_upper, y = primals
+    t_l, t_r = _km_interval(w_lower, w_upper, y, eps)
+    up_l, up_r = y <= t_l[..., None], y >= t_r[..., None]
+
+    def centroids(lo, hi, yy):
+        num_l, den_l, num_r, den_r = _km_sums(up_l, up_r, lo, hi, yy)
+        return num_l / (den_l + eps), num_r / (den_r + eps)
+
+    _, d_out = jax.jvp(centroids, primals, tangents)
+    return (t_l, t_r), d_out
+
+
+def rescaled(log_lo, log_hi):
+    # rescale by the strongest upper firing so that exp() cannot underflow to all zeros
+    shift = jax.lax.stop_gradient(log_hi.max(axis=-1, keepdims=True))
+    return jnp.exp(log_lo - shift), jnp.exp(log_hi - shift)
+
+
+def _km_one(log_lo, log_hi, y_rules):
+    w_lo, w_hi = rescaled(log_lo, log_hi)
+    # y_rules: (R, m) -> interval per output
+    return karnik_mendel(w_lo[None, :], w_hi[None, :], y_rules.T)
