@@ -9,6 +9,7 @@ Public API::
     params = fuzzyjax.fit(z, y, config=fuzzyjax.FitConfig(select=fuzzyjax.SelectConfig()), groups=g)
     fuzzyjax.save_model("model", params, config)      # and fuzzyjax.load_model("model")
     trials = fuzzyjax.simulate("configs/pressing.yaml", key=0)  # MJX pressing data set
+    fuzzyjax.write_recording("run.rrd", [fuzzyjax.trial_record(params, z, u, y, ...)])  # Rerun
 
 ``fit_rules`` is the jit- and vmap-able core of ``fit`` for many fits at once. The library logs
 through ``logging.getLogger("fuzzyjax")`` (progress at INFO); it prints nothing itself.
@@ -37,6 +38,8 @@ _LAZY = {
     "simulate": "fuzzyjax.sim",
     "save_model": "fuzzyjax.checkpoint",
     "load_model": "fuzzyjax.checkpoint",
+    "trial_record": "fuzzyjax.force.recording",
+    "write_recording": "fuzzyjax.force.recording",
 }
 
 
@@ -71,4 +74,6 @@ __all__ = [
     "predict_interval",
     "save_model",
     "simulate",
+    "trial_record",
+    "write_recording",
 ]
