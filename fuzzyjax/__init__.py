@@ -1,17 +1,12 @@
 """fuzzyjax: differentiable interval type-2 polynomial fuzzy models (IT2 PFMBL) in JAX.
 
-Public API::
-
-    params = fuzzyjax.fit(z, y, u, key=0)             # clustering -> robust LS -> fine-tuning
-    y_hat = fuzzyjax.predict(params, z, u)            # (N, m)
-    lo, hi = fuzzyjax.predict_interval(params, z, u)  # Karnik–Mendel band, each (N, m)
-    z, u = fuzzyjax.dynamics_inputs(x, v, dt)         # the paper's premise / signal vectors
-    params = fuzzyjax.fit(z, y, config=fuzzyjax.FitConfig(select=fuzzyjax.SelectConfig()), groups=g)
-    fuzzyjax.save_model("model", params, config)      # and fuzzyjax.load_model("model")
-    trials = fuzzyjax.simulate("configs/pressing.yaml", key=0)  # MJX pressing data set
-
-``fit_rules`` is the jit- and vmap-able core of ``fit`` for many fits at once. The library logs
-through ``logging.getLogger("fuzzyjax")`` (progress at INFO); it prints nothing itself.
+The public API: ``fit(z, y, u, key=0)`` (clustering, robust LS, fine-tuning; with
+``config=FitConfig(select=SelectConfig())`` and ``groups`` it first chooses the settings by grouped
+cross-validation), ``predict`` ``(N, m)`` and ``predict_interval`` (the Karnik–Mendel band),
+``dynamics_inputs(x, v, dt)`` (the paper's premise and signal vectors), ``save_model`` / ``load_model``,
+``simulate`` (the MJX pressing data set) and ``fit_rules``, the jit- and vmap-able core of ``fit`` for
+many fits at once. The library logs through ``logging.getLogger("fuzzyjax")`` (progress at INFO) and
+prints nothing itself.
 """
 
 import logging

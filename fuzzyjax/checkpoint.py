@@ -1,22 +1,13 @@
 """Checkpoints of fine-tuning runs and trained models (orbax-checkpoint), in self-describing folders.
 
-Layout (brax / mujoco_playground style: a folder carries everything needed to read it)::
-
-    <directory>/<step>/state/              orbax pytree of the TrainState (PRNG keys as key data)
-    <directory>/<step>/config/config.json  the fully resolved run config
-    <directory>/<step>/layout/layout.json  tree structure, leaf shapes / dtypes, PRNG key impls
-
-    <model>/params/  <model>/config/config.json  <model>/layout/layout.json    (save_model)
-
-Atomicity is orbax's: a step is written into ``<step>.orbax-checkpoint-tmp`` and renamed to
-``<step>`` (``os.rename``, atomic on one POSIX file system) only once every item is on disk
-(``orbax/checkpoint/_src/path/atomicity.py``: ``AtomicRenameTemporaryPath.finalize``, the
-default for local paths in ``atomicity_defaults.py``). Step listing ignores names with the
-temporary suffix, so a save killed half-way leaves the previous step the latest complete one.
-Saving is synchronous: when a save function returns, the folder is final.
-
-Every failure to read (missing folder, deleted or corrupt files, a structure that does not match)
-is a :class:`CheckpointError` with a one-line message naming the folder and the problem.
+A training step is the folder ``<directory>/<step>/`` with ``state/`` (orbax pytree of the
+TrainState, PRNG keys as key data), ``config/config.json`` (the resolved run config) and
+``layout/layout.json`` (tree structure, leaf shapes / dtypes, PRNG key impls); a model
+(:func:`save_model`) is ``<model>/{params/, config/config.json, layout/layout.json}``. Saving is
+synchronous and atomic (orbax writes ``<step>.orbax-checkpoint-tmp`` and renames it once every item
+is on disk; step listing skips unfinished names), and every failure to read (missing folder, deleted
+or corrupt files, a structure that does not match) is a :class:`CheckpointError` with a one-line
+message naming the folder and the problem.
 """
 
 from __future__ import annotations
@@ -292,7 +283,7 @@ def _is_model_folder(directory: Path) -> bool:
 
 
 def _replace_folder(fresh: Path, directory: Path) -> None:
-    # two renames: the old model is only removed once the new one is in place
+    # two renames: the replaced model is only removed once the new one is in place
     old = directory.with_name(directory.name + ".fuzzyjax-old")
     shutil.rmtree(old, ignore_errors=True)
     directory.rename(old)

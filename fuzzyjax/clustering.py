@@ -1,15 +1,9 @@
 """Rule-structure identification: subtractive clustering and fuzzy c-means.
 
-`subtractive` (Chiu 1994) decides how many rules there are, so it runs eagerly in NumPy,
-outside any `jit`. `fuzzy_cmeans` (Bezdek 1981) refines the centres in pure JAX and is
-jit-, vmap- and grad-friendly; `cluster_spreads` turns its memberships into the per-rule,
-per-dimension widths that the Gaussian membership functions start from.
-
-References
-----------
-S. L. Chiu, "Fuzzy model identification based on cluster estimation", J. Intelligent and
-Fuzzy Systems 2(3), 267-278, 1994 (as implemented by MATLAB's ``subclust``).
-J. C. Bezdek, "Pattern Recognition with Fuzzy Objective Function Algorithms", Plenum, 1981.
+:func:`subtractive` (S. L. Chiu, "Fuzzy model identification based on cluster estimation", J. Intelligent and
+Fuzzy Systems 2(3), 1994, as MATLAB's ``subclust``) picks the rule count, eagerly in NumPy; :func:`fuzzy_cmeans`
+(J. C. Bezdek, "Pattern Recognition with Fuzzy Objective Function Algorithms", Plenum, 1981) refines the centres
+in jit-, vmap- and grad-friendly JAX, and :func:`cluster_spreads` gives the rules' starting Gaussian widths.
 """
 
 from __future__ import annotations
@@ -92,22 +86,18 @@ def subtractive(
 
     Args:
       data: (N, d) points.
-      radius: r_a, the range of influence of a centre, in units of the normalised data
-        (each dimension is scaled to [0, 1] by the bounds of the included points). A scalar or
-        a (d,) per-dimension vector.
-      squash: r_b / r_a; the neighbourhood whose potential a new centre removes.
-      accept_ratio: ε̄; a candidate whose potential exceeds ε̄·P*_1 is always accepted.
-      reject_ratio: ε; below ε·P*_1 the search stops.
-      max_clusters: stop after this many centres (None: no limit).
-      weights: (N,) nonnegative sample weights; a point of weight 0 neither contributes
-        potential nor can become a centre.
-      max_points: if more points have weight > 0, a deterministic random subset of this size
+      radius: r_a, a centre's range of influence, in units of the data scaled to [0, 1] per dimension by the
+        bounds of the points of weight > 0; a scalar or (d,).
+      squash: r_b / r_a, the neighbourhood whose potential a new centre removes.
+      accept_ratio, reject_ratio: ε̄ and ε: a candidate above ε̄·P*_1 (the first centre's potential) is always
+        accepted; below ε·P*_1 the search stops.
+      max_clusters: at most this many centres (None: no limit).
+      weights: (N,) nonnegative sample weights; a point of weight 0 adds no potential and is never a centre.
+      max_points, seed: above ``max_points`` points of weight > 0, a random subset of that size
         (``np.random.default_rng(seed)``) is clustered, so the cost stays O(max_points²).
-      seed: seed of that subset.
 
     Returns:
-      (C, d) centres in the original units; each is one of the data points. dtype follows
-      the input (float32 unless jax_enable_x64 is on and the input is float64).
+      (C, d) centres in the original units, each a data point; float32 unless x64 is on and the input is float64.
     """
     x = np.asarray(data)
     if not np.issubdtype(x.dtype, np.floating):
@@ -248,25 +238,19 @@ def fuzzy_cmeans(
 ) -> tuple[jax.Array, jax.Array]:
     """(Weighted) fuzzy c-means (Bezdek 1981) in pure JAX.
 
-    Alternates u = memberships(c) and c_j = Σ_i w_i u_ij^m x_i / Σ_i w_i u_ij^m until
-    max |Δc| < tol or `max_iter` updates. jit-able with `n_clusters` and `max_iter` static
-    (data, weights, init, m, tol, key may be traced) and vmap-able, e.g. over weight vectors.
+    Alternates u = memberships(c) and c_j = Σ_i w_i u_ij^m x_i / Σ_i w_i u_ij^m until max |Δc| < ``tol`` or
+    ``max_iter`` updates; jit-able (the other arguments may be traced) and vmap-able, e.g. over weight vectors.
 
     Args:
-      data: (N, d) points.
-      n_clusters: C, static.
-      m: fuzzifier > 1.
-      tol: tolerance on the largest absolute change of a centre coordinate.
-      max_iter: maximum number of centre updates, static.
-      init: (C, d) initial centres (e.g. from `subtractive`). If None, the first centres are
-        the weighted means under random row-normalised memberships drawn with `key`.
-      weights: (N,) nonnegative sample weights (None: all ones). A point of weight 0 does not
-        move the centres; integer weights equal duplicating rows.
-      key: PRNG key, required when `init` is None.
+      data: (N, d) points. n_clusters: C (static). m: fuzzifier > 1.
+      tol: tolerance on the largest absolute change of a centre coordinate. max_iter: most updates, static.
+      init: (C, d) initial centres (e.g. from :func:`subtractive`); None: weighted means under random memberships
+        drawn with ``key`` (then required).
+      weights: (N,) nonnegative sample weights (None: all ones); weight 0 does not move the centres, integer
+        weights equal duplicated rows.
 
     Returns:
-      centres (C, d) and memberships (N, C) of every point (weight 0 included) to those
-      centres; rows of the memberships sum to 1.
+      centres (C, d) and the memberships (N, C) of every point (weight 0 included), rows summing to 1.
     """
     data = _as_data(data)
     n, d = data.shape
@@ -348,15 +332,13 @@ def fcm_objective(data, centres, memberships, m=2.0, weights=None) -> jax.Array:
 def cluster_spreads(data, centres, memberships, m=2.0, weights=None, min_spread=1e-3) -> jax.Array:
     """Per-cluster, per-dimension membership-weighted standard deviations.
 
-    σ_jd = sqrt(Σ_i w_i u_ij^m (x_id − c_jd)² / Σ_i w_i u_ij^m), floored at `min_spread`.
-    These are the starting widths of the Gaussian membership functions of the rules. The
-    floor is absolute (data are expected to be standardised beforehand); it keeps a cluster
-    that collapsed onto one point, or a constant dimension, from giving a zero width.
+    σ_jd = sqrt(Σ_i w_i u_ij^m (x_id − c_jd)² / Σ_i w_i u_ij^m), the rules' starting Gaussian widths, floored at
+    the absolute ``min_spread`` (for standardised data) so that a collapsed cluster or a constant dimension keeps
+    a nonzero width.
 
     Args:
       data: (N, d). centres: (C, d). memberships: (N, C). m: fuzzifier > 1.
       weights: (N,) nonnegative sample weights (None: all ones).
-      min_spread: absolute lower bound on σ.
 
     Returns:
       (C, d) spreads, of the data dtype.

@@ -119,13 +119,11 @@ class LstsqConfig(Config):
 class FinetuneConfig(Config):
     """Training after the LS initialisation (``epochs=0`` switches it off).
 
-    ``method="hybrid"``: every step re-solves the consequents by the LS of ``lstsq`` and moves
-    the premise parameters (centres, spreads, footprint, ``b``) along the gradient of the loss at
-    that optimum (variable projection, ANFIS's hybrid rule); full batch only. ``"lm"``: the same
-    projection, with the premise moved by Levenberg–Marquardt steps (optimistix; one step per
-    epoch, a Jacobian of all residuals each, so for small problems; loss ``mse`` only; the
-    ``optimizer`` and ``learning_rate`` are unused). ``"gradient"``: the optimiser moves every
-    parameter, in full or minibatches.
+    ``method``: ``"hybrid"`` re-solves the consequents by the LS of ``lstsq`` at every step and moves
+    the premise (centres, spreads, footprint, ``b``) along the gradient at that optimum (variable
+    projection), full batch only; ``"lm"`` moves the premise by Levenberg–Marquardt steps instead
+    (one per epoch over all residuals, for small problems; loss ``mse`` only, ``optimizer`` and
+    ``learning_rate`` unused); ``"gradient"`` moves every parameter, full batch or minibatches.
     """
 
     section: ClassVar[str] = "finetune"

@@ -1,10 +1,9 @@
 """The model families compared in the paper, all as configurations of one fuzzy model.
 
-- ``lkv``: linear Kelvin–Voigt, one rule of degree 0 fitted by plain least squares.
-- ``ts``: type-1 Takagi–Sugeno, constant consequent matrices per rule.
-- ``pfmb``: type-1 polynomial fuzzy model, every matrix element a polynomial in ``z``.
-- ``it2pfmbl``: the IT2 polynomial model (LS initialisation + fine-tuning); ``it2pfmbl_ls`` the
-  same after the LS initialisation only.
+``lkv``: linear Kelvin–Voigt, one rule of degree 0 fitted by plain least squares; ``ts``: type-1
+Takagi–Sugeno, constant consequent matrices per rule; ``pfmb``: type-1 polynomial fuzzy model, every
+matrix element a polynomial in ``z``; ``it2pfmbl``: the IT2 polynomial model (LS initialisation +
+fine-tuning); ``it2pfmbl_ls``: the same after the LS initialisation only.
 """
 
 from __future__ import annotations

@@ -228,15 +228,17 @@ def fit_rules(
 ) -> tuple[Params, FitInfo]:
     """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
 
-    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)``; ``weights, val_weights: (N,)`` training and
-    validation sample weights (validation ones may be all zero: then a random
-    ``finetune.val_fraction`` of the training weight is held out); ``centres0: (R, d)``
-    standardised initial centres from :func:`initial_centres`. Returns ``(params, info)``.
-    ``stop_rows`` (static): at least the number of rows with a nonzero early-stopping weight
-    (:func:`fuzzyjax.train.stopping_weights` of :func:`fit_weights`), so that early stopping's
-    loss runs over that many gathered rows (a sweep's points share one bound); ``None``: all.
-    ``penalty``: the consequent penalty strengths (``None``: ``config.lstsq``'s), in the LS and
-    in the training objective.
+    Args:
+      z, y, u: (N, d) premises, (N, m) targets, (N, q) signals.
+      weights, val_weights: (N,) training and validation weights (all-zero ``val_weights``: a random
+        ``finetune.val_fraction`` of the training weight is held out).
+      centres0: (R, d) standardised initial centres (:func:`initial_centres`).
+      stop_rows: static; at least the count of nonzero :func:`fuzzyjax.train.stopping_weights` of
+        :func:`fit_weights`, the rows early stopping's loss gathers (a sweep's points share one bound); ``None``: all.
+      penalty: consequent penalty strengths of the LS and the training objective (``None``: ``config.lstsq``'s).
+
+    Returns:
+      ``(params, info)``: the :class:`Params` and their :class:`FitInfo`.
     """
     ls_params, batch, k_train, info = initial_model(
         z, y, u, weights, val_weights, centres0, key, config, stop_rows, penalty
@@ -330,14 +332,16 @@ def fit(
 ):
     """Fit an IT2 polynomial fuzzy model: clustering, robust LS initialisation, training.
 
-    ``z: (N, d)`` premises, ``y: (N,)`` or ``(N, m)`` targets, ``u: (N, q)`` signal vector
-    (``None``: ``u = 1``, plain polynomial fuzzy regression; see :func:`dynamics_inputs` for the
-    paper's dynamics model). ``weights: (N,)`` selects / weights training samples (0 excludes);
-    ``val_weights: (N,)`` an explicit validation set for early stopping; ``groups: (N,)``
-    labels of correlated samples (e.g. trial ids): early stopping then holds out whole groups,
-    and so do the folds of ``config.select`` (without groups every sample is its own group).
-    ``key``: a PRNG key or an int seed. Returns :class:`Params` (and :class:`FitInfo` if
-    ``return_info``; with ``config.select``, ``info.selection`` has every candidate's score).
+    Args:
+      z, y: (N, d) premises; (N,) or (N, m) targets.
+      u: (N, q) signals (``None``: ``u = 1``, polynomial fuzzy regression; :func:`dynamics_inputs`: the paper's).
+      weights: (N,) training weights (0 excludes); val_weights: (N,) an explicit early-stopping set.
+      groups: (N,) labels of correlated samples (e.g. trial ids; default: every sample its own group), held out
+        whole by early stopping and by ``config.select``'s folds; not with ``val_weights``. key: PRNG key or int.
+
+    Returns:
+      :class:`Params`, with ``return_info`` also its :class:`FitInfo` (``info.selection``: every candidate's
+      score). Raises ``ValueError`` on invalid input; warns when samples are too few for the consequents.
     """
     from fuzzyjax import select
 

@@ -1,11 +1,8 @@
 """Robust, ridge-regularised weighted least squares for the rule consequents.
 
-The systems are solved through the normal equations after Jacobi (column) scaling, with a ridge
-penalty and a Cholesky factorisation with floored pivots written in plain ``jnp`` (no LAPACK
-custom calls: see :func:`floored_cholesky`), so rank deficiency, rounding or too few samples give
-a regularised answer, never NaN. Robustness: Huber loss by
-iteratively reweighted least squares (IRLS), the residual scale re-estimated each iteration by
-the weighted median absolute residual (MAD).
+Jacobi-scaled normal equations with a ridge penalty, factored by a floored-pivot Cholesky in plain ``jnp``
+(:func:`floored_cholesky`, no LAPACK kernel), so rank deficiency, rounding or too few samples give a regularised
+answer, never NaN; Huber robustness by IRLS with the residual scale from the weighted median absolute residual.
 """
 
 from __future__ import annotations
@@ -26,17 +23,12 @@ def _mm(a, b):
 def floored_cholesky(S: jax.Array, floor: jax.Array) -> jax.Array:
     """Lower Cholesky factor ``L: (K, K)`` of a symmetric ``S: (K, K)``, every pivot floored.
 
-    Written with ``jnp`` operations in a ``lax.fori_loop`` over the ``K`` columns (exact after
-    ``K`` steps) rather than ``jnp.linalg.cholesky``: on XLA:CPU the batched LAPACK kernels
-    (``potrf``, ``syevd``, ``trsm``) split their batch over the intra-op thread pool and block
-    until it is done, which deadlocks when several forced host devices run such kernels at
-    once (``docs/performance.md``). A nearly singular matrix that rounding made indefinite gets
-    its pivot ``p_j^2 = max(rest_jj, floor, max_i rest_ij^2 / beta^2)`` with ``beta^2`` the
-    largest diagonal entry of ``S`` (the bound of Gill, Murray & Wright's modified Cholesky):
-    the floor alone let an indefinite Schur complement grow column by column until it
-    overflowed (NaN from 90 unknowns on 12 samples). So ``L L^T = S + E`` with ``E`` a
-    nonnegative diagonal, zero for a positive definite ``S`` whose pivots stay above the floor
-    (there ``rest_ij^2 <= rest_ii rest_jj <= beta^2 rest_jj``); never NaN.
+    A ``lax.fori_loop`` over the columns in plain ``jnp``, not ``jnp.linalg.cholesky``, whose batched LAPACK
+    kernels deadlock XLA:CPU with forced host devices (``docs/performance.md``). Pivots are
+    ``p_j^2 = max(rest_jj, floor, max_i rest_ij^2 / beta^2)``, ``beta^2 = max(diag S)`` (Gill, Murray & Wright's
+    modified Cholesky; the floor alone lets an indefinite Schur complement grow until it overflows), so
+    ``L L^T = S + E`` with ``E >= 0`` diagonal, zero for a positive definite ``S`` whose pivots stay above
+    ``floor``; never NaN.
     """
     k = S.shape[-1]
     rows = jnp.arange(k)
@@ -91,23 +83,18 @@ def weighted_gram(X: jax.Array, w: jax.Array, chunk: int) -> jax.Array:
 def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge, refine: int = 2) -> jax.Array:
     """Minimise ``sum_i w_i (y_i - X_i theta)^2 + sum_i w_i * sum_k ridge_k theta_k^2``.
 
-    ``X: (N, K)`` (standardised regressors), ``y: (N,)``, ``w: (N,)`` nonnegative, ``ridge``
-    a scalar or one penalty per coefficient ``(K,)`` (the hierarchical penalty of
-    :func:`fuzzyjax.fit.coefficient_penalty`). Returns ``theta: (K,)``. The penalty is absolute, not relative to
-    each column's norm: a regressor
-    that barely varies in the training data (a cross term of two axes that moved together in a
-    few trials) gets a small coefficient instead of a huge one that explodes off the training
-    distribution.
+    The penalty is absolute, not relative to column norms, so a regressor that barely varies in the training
+    data gets a small coefficient rather than one that explodes off the training distribution. The Jacobi-scaled
+    normal equations are factored by :func:`floored_cholesky` (pivot floor ``eps * K * max(diag) + tiny``, also
+    the least scaled ridge), then ``refine`` refinement steps from ``X`` itself remove the floor's perturbation
+    wherever the system is not singular to working precision; never NaN.
 
-    The normal equations are Jacobi-scaled (unit diagonal) and factored by
-    :func:`floored_cholesky` with the pivot floor ``eps * K * max(diag) + tiny``: rounding can
-    make a nearly singular float32 matrix indefinite, where an unfloored Cholesky returns NaN.
-    The floor plays the part of an eigenvalue floor, on the pivots: directions the data do not
-    determine get a factor that is at least the floor instead of zero or negative. ``refine``
-    steps of iterative refinement recompute the gradient from ``X`` itself (forming
-    ``X^T W X`` squares the condition number), which also removes the floor's perturbation
-    wherever the system is not singular to working precision. The scaled ridge is at least that
-    floor (``eps * K`` relative): a ridge below it is not resolvable in the working precision.
+    Args:
+      X: (N, K) standardised regressors. y: (N,). w: (N,) nonnegative weights.
+      ridge: a scalar or (K,) per coefficient (:func:`fuzzyjax.fit.coefficient_penalty`). refine: steps.
+
+    Returns:
+      theta: (K,).
     """
     A = weighted_gram(X, w, GRAM_CHUNK)  # the scaled X is never formed
     lam = jnp.broadcast_to(ridge * jnp.sum(w), X.shape[1:])
@@ -142,8 +129,7 @@ def weighted_median(x: jax.Array, w: jax.Array) -> jax.Array:
     ``x_i`` whose weight together with that of all smaller values reaches half the total.
 
     Found by bisection on the floats' bit patterns (32 masked sums in float32, 64 in float64),
-    exact, without a sort: XLA:CPU sorts with a scalar comparator, 50x slower here (0.099 vs
-    0.002 s for 18 vectors of 29 850 residuals, the IRLS step of the paper-size fit).
+    exact, without a sort, which XLA:CPU runs with a scalar comparator (``docs/performance.md``).
     """
     key = _sortable_bits(x)
     half = 0.5 * jnp.sum(w)
@@ -169,8 +155,7 @@ def robust_lstsq(X, y, w, *, ridge=1e-6, huber_delta: float | None = 1.345, iter
 
     ``X: (N, K)``, ``y: (N,)``, ``w: (N,)``, ``ridge`` scalar or ``(K,)``. ``huber_delta=None``
     or ``iters=0`` gives plain weighted ridge least squares. ``delta`` is in units of the robust residual scale
-    (1.345 gives
-    95 % efficiency under Gaussian noise). Returns ``theta: (K,)``.
+    (1.345 gives 95 % efficiency under Gaussian noise). Returns ``theta: (K,)``.
     """
     theta = ridge_solve(X, y, w, ridge)
     if huber_delta is None:

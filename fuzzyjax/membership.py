@@ -1,12 +1,10 @@
 """Type-1 and interval type-2 Gaussian membership functions.
 
-Everything is computed in log space: a rule's firing strength is a product of memberships over
-up to ``3n`` premise dimensions, which underflows float32 far from the centres; sums of log
-memberships do not. Each function handles one scalar or broadcasts element-wise.
-
-The IT2 functions return ``(log_lower, log_upper)`` with ``log_lower <= log_upper <= 0`` for *any*
-parameter values (spreads enter through their absolute value, floored at ``MIN_SPREAD``), so a gradient step on
-raw parameters can never break ``0 <= lower <= upper <= 1``.
+Computed in log space, where a rule's product of memberships over many premise dimensions does not
+underflow; each function handles one scalar or broadcasts element-wise. The IT2 functions return
+``(log_lower, log_upper)`` with ``log_lower <= log_upper <= 0`` for *any* parameter values (spreads
+enter through their absolute value, floored at ``MIN_SPREAD``), so a gradient step on raw parameters
+can never break ``0 <= lower <= upper <= 1``.
 """
 
 from __future__ import annotations

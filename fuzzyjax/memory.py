@@ -1,42 +1,10 @@
 """Memory model of a sweep: the device bytes one fit point and one predicted sample take, the
 free memory of a device, and the sweep batch size chosen from them.
 
-Symbols: ``N`` samples, ``R`` rules, ``d`` premise dimensions, ``q`` signal inputs, ``P``
-monomials of degree ``<= degree`` in ``d`` variables, ``K = P q`` regressors per rule, ``m``
-outputs, ``s`` bytes per float (4 for float32).
-
-**One fit point** (:func:`fuzzyjax.fit_rules` as a sweep runs it) peaks in the robust least
-squares, where every system of :func:`fuzzyjax.lstsq.ridge_solve` holds one ``(n_c, k)``
-array — a chunk of ``n_c = min(N, GRAM_CHUNK)`` weighted regressor rows ``X w`` of its Gram
-matrix (:func:`fuzzyjax.lstsq.weighted_gram`) — and three ``(k, k)`` ones — the
-normal matrix, its Cholesky factor and that factor's inverse. In
-``"local"`` mode there are ``R m`` systems of ``k = K`` unknowns; in ``"global"`` mode ``m``
-systems of ``k = R K``. The regressor matrix the systems share, ``(N, k)``, is held
-:data:`FIT_REGRESSOR_COPIES` times more (local: once; global: the joint regressors and one copy
-of them). Without Huber IRLS
-(``robust=False``) the weights do not depend on the output, so the ``(n_c, k)`` arrays are
-shared by the ``m`` outputs. Beside them live :data:`FIT_SAMPLE_ARRAYS` copies of the
-per-sample terms: features ``(N, K)``, firing ``(N, R)``, lower and upper membership terms
-``(N, R, d)`` (clustering, the firing, fine-tuning's full-sample validation loss)::
-
-    fit_point_bytes = s (S n_c k + 3 S k^2 + c N k + 2 N (K + R + 2 R d))
-    S = R m (local) or m (global),  k = K (local) or R K (global),  S -> S / m if not robust,
-    c = 1 (local) or 2 (global)
-
-**One predicted sample** (:func:`fuzzyjax.model.predict_one` under ``vmap``) holds the
-quadratic premise features ``[z², z, 1]`` ``(2d + 1,)`` and the lower and upper log firing
-``(2R,)`` (for ``gauss_mean``, whose firing is not one matmul, the membership terms ``(R, d)``
-instead), the consequent's temporary ``C`` (the regressor, ``K``, when ``P <= 2 R m``, else the
-monomials and their contraction with ``Theta``, ``P + R m q``: :func:`fuzzyjax.model.rule_outputs`),
-the rule outputs ``(R, m)`` and the output ``(m,)``::
-
-    predict_sample_bytes = s (2d + 1 + 2R + C + R m + m)      (gauss_mean: R d for 2d + 1 + 2R)
-
-The arrays per system and the two copies of the per-sample terms are what XLA:CPU's
-buffer assignment showed: ``jax.jit(...).lower(...).compile().memory_analysis()`` of the
-sweep's fit and prediction programs (``docs/performance.md``, "Memory model", has the table of
-model against compiled bytes; ``tests/test_memory.py`` keeps it within :data:`STATED_FACTOR`).
-It is an estimate for choosing a batch size, not an allocator.
+An estimate for choosing a batch size, not an allocator: a fit point peaks in its robust least
+squares (:func:`fit_point_bytes`), a predicted sample in its firing and consequent temporaries
+(:func:`predict_sample_bytes`); ``docs/performance.md`` ("Memory model") derives both and compares
+them with XLA's compiled bytes, which ``tests/test_memory.py`` keeps within :data:`STATED_FACTOR`.
 """
 
 from __future__ import annotations
@@ -72,7 +40,14 @@ def fit_point_bytes(
     ls_mode: str = "local",
     robust: bool = True,
 ) -> int:
-    """Device bytes of one fit point (the formula in the module docstring)."""
+    """Device bytes of one fit point (:func:`fuzzyjax.fit_rules` as a sweep runs it).
+
+    ``s (S n_c k + 3 S k^2 + c N k + 2 N (K + R + 2 R d))``: per LS system a chunk of ``n_c = min(N, GRAM_CHUNK)``
+    weighted regressor rows and three ``(k, k)`` arrays (matrix, Cholesky factor, its inverse), ``c`` =
+    :data:`FIT_REGRESSOR_COPIES` more ``(N, k)`` regressor matrices and :data:`FIT_SAMPLE_ARRAYS` copies of the
+    per-sample features, firing and memberships; ``S = R m`` systems of ``k = K`` (local) or ``m`` of ``k = R K``
+    (global), the chunks shared by the outputs (``S / m``) when not ``robust``; ``s`` is ``itemsize``, ``K = P q``.
+    """
     n, r, m = n_samples, n_rules, n_outputs
     k_rule = regressors(n_premise, n_signal, degree)
     systems, k = (r * m, k_rule) if ls_mode == "local" else (m, r * k_rule)
@@ -93,7 +68,13 @@ def predict_sample_bytes(
     itemsize: int = 4,
     membership: str = "gauss_std",
 ) -> int:
-    """Device bytes of one predicted sample of one point (module docstring)."""
+    """Device bytes of one predicted sample of one point (:func:`fuzzyjax.model.predict_one` under ``vmap``).
+
+    ``s (2d + 1 + 2R + C + R m + m)``: the quadratic premise features ``[z², z, 1]``, both log firings
+    (``gauss_mean``: its ``R d`` membership terms instead of ``2d + 1 + 2R``), the consequent's temporary ``C``
+    (``K`` when ``P <= 2 R m``, else ``P + R m q``: :func:`fuzzyjax.model.rule_outputs`), the rule outputs and
+    the output.
+    """
     p, rm = n_monomials(n_premise, degree), n_rules * n_outputs
     consequent = p * n_signal if p <= 2 * rm else p + rm * n_signal
     firing = n_rules * n_premise if membership == "gauss_mean" else 2 * n_premise + 1 + 2 * n_rules

@@ -1,16 +1,12 @@
 """Error metrics of force predictions, per trial and summed over test trials.
 
-Definitions (``e = y_hat - y`` over the ``T`` samples and ``m`` axes of one trial):
-
-- ``rmse`` of a trial: ``sqrt(mean_{t, j} e_tj^2)``; per axis: ``sqrt(mean_t e_tj^2)``.
-- ``mae`` of a trial: ``mean_{t, j} |e_tj|``; per axis: ``mean_t |e_tj|``.
-- ``srmse`` / ``smae`` (the paper's SRMSE / SMAE): the sum of the per-trial values over the test
-  trials — they grow with the number of test trials, so compare them at equal test-set sizes.
-- ``nrmse``: the RMSE pooled over all test samples divided by the pooled standard deviation of
-  the measured force over the same samples (1 = no better than predicting the mean).
-
-All functions take a sample mask so that padded or excluded samples do not count, and work
-under ``jit`` / ``vmap``.
+With ``e = y_hat - y`` over the ``T`` samples and ``m`` axes of a trial: a trial's ``rmse`` is
+``sqrt(mean_{t, j} e_tj^2)`` (per axis ``sqrt(mean_t e_tj^2)``) and its ``mae`` ``mean_{t, j} |e_tj|``
+(per axis ``mean_t |e_tj|``); ``srmse`` / ``smae`` (the paper's SRMSE / SMAE) sum the per-trial values
+over the test trials, so they grow with their number (compare at equal test-set sizes); ``nrmse`` is
+the RMSE pooled over all test samples over the pooled standard deviation of the measured force
+(1 = no better than the mean). Every function takes a sample mask (padded or excluded samples do not
+count) and works under ``jit`` / ``vmap``.
 """
 
 from __future__ import annotations

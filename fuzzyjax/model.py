@@ -2,11 +2,9 @@
 
 Paper eqs. (2)-(4): rule ``l`` fires in ``[w_lower_l, w_upper_l]`` (products of lower / upper
 memberships over the premise dimensions) and the output is ``sum_l w~_l y_l / sum_l w~_l`` with
-``w~_l = w_lower_l b_l + w_upper_l (1 - b_l)``. Normalising in log space (a softmax over rules)
-is the same expression without underflow when every rule fires weakly.
-
-Functions named ``*_one`` handle one sample; :func:`predict` / :func:`predict_interval` vmap them
-over samples and are the jit boundary.
+``w~_l = w_lower_l b_l + w_upper_l (1 - b_l)``, normalised in log space (a softmax over rules) so
+that it does not underflow when every rule fires weakly. Functions named ``*_one`` handle one
+sample; :func:`predict` / :func:`predict_interval` are the checked, jitted batch entry points.
 """
 
 from __future__ import annotations
@@ -81,15 +79,10 @@ def log_firing_interval(params: Params, z_std: jax.Array) -> tuple[jax.Array, ja
     Returns ``(log_w_lower, log_w_upper)``, each ``(R,)`` (eq. 2, products as sums of logs), with
     ``log_w_lower <= log_w_upper <= 0``.
 
-    For the kinds in :data:`fuzzyjax.membership.QUADRATIC` the sum over dimensions is a quadratic
-    form, ``sum_j a_j (z_j - c_j)^2 = [z^2, z, 1] . [a, -2 c a, sum_j c_j^2 a_j]``, so both bounds of
-    all rules are one ``(2d+1,) @ (2d+1, 2R)`` product (see :func:`_quadratic_coefficients`). Under
-    ``vmap`` over samples that is one matmul and no ``(N, R, d)`` temporary: the elementwise
-    ``(z - c)^2`` buffer was the largest in ``predict`` and made inference memory-bound. The
-    expansion loses ``~eps (|z| + |c|)^2 a`` absolutely to cancellation near a centre; with
-    standardised ``z`` and ``c`` that is about 1e-5 in float32 and 1e-14 in float64 in the log
-    firing (docs/performance.md, Benchmarks). ``gauss_mean`` (``|z - c|``, ``relu``) keeps the
-    elementwise form.
+    For the kinds in :data:`fuzzyjax.membership.QUADRATIC` both bounds of all rules are one
+    ``[z^2, z, 1] @ (2d+1, 2R)`` product (:func:`_quadratic_coefficients`; no ``(N, R, d)`` temporary under
+    ``vmap``), exact up to ``~eps (|z| + |c|)^2 a`` of cancellation near a centre (docs/performance.md);
+    ``gauss_mean`` uses the elementwise form.
     """
     sigma = membership.positive(params.raw_sigma)
     unc = membership.positive(params.raw_uncertainty) - membership.MIN_SPREAD
@@ -137,10 +130,9 @@ def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Arra
 
     ``Theta (poly(z) ⊗ u)`` in whichever order has the smaller temporary (the same products):
     the ``P q`` regressors when there are at most ``2 R m`` monomials, else the monomials
-    contracted first, ``R m q`` per sample (degree 3 in 9 variables at 16 rules: 480 instead of
-    2200, which lets 10^6 samples fit a CPU's memory). The factor 2: XLA:CPU keeps about two
-    ``R m q`` buffers per sample; at degree 2 (``P = 55``, 16 rules) the contraction needed
-    3.9 GB at 10^6 samples against 2.5 GB for the regressors.
+    contracted first, ``R m q`` per sample (degree 3 in 9 variables, 16 rules, ``m = 3``, ``q = 10``:
+    480 instead of 2200). The factor 2: XLA:CPU keeps about two ``R m q`` buffers per sample
+    (docs/performance.md).
     """
     # full float32 products: the GPU default (TF32) loses three digits against the references
     hi = jax.lax.Precision.HIGHEST
@@ -234,9 +226,9 @@ def predict_batch(params: Params, z: jax.Array, u: jax.Array) -> jax.Array:
 
 def interval_batch(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Karnik–Mendel interval ``(lower, upper)``, each ``(N, m)``, unchecked and traceable."""
-    # KM once over the whole batch rather than vmapped per sample: its while loop then stops per
-    # 256-sample chunk instead of running every sample until the slowest of all N has converged
-    # (25 % faster at 10^5 samples, 16 rules, CPU; the same numbers)
+    # KM once over the whole batch rather than vmapped per sample: on CPU its while loop then stops
+    # per cache-sized chunk of samples (type_reduction._KM_CHUNK_VALUES rule values) instead of
+    # running every sample until the slowest of all N has converged; the results are the same
     w_lo, w_hi, y = jax.vmap(_km_inputs_one, in_axes=(None, 0, 0))(params, z, u)
     y_l, y_r = karnik_mendel(w_lo[:, None], w_hi[:, None], y)
     # a negative output scale cannot occur (scales are positive), so the order is kept

@@ -2,14 +2,9 @@
 they are built, one error type and a strict loader from nested dicts and YAML files.
 
 Every config error is a :class:`ConfigError` (a ``ValueError``) whose message starts with the
-dotted key path, e.g. ``"fit.clustering.n_rules: must be null or in 1..256, got 0"``. A config
-built in Python names its own section (``"clustering.n_rules: ..."``); one loaded by
-:func:`from_dict` or :func:`load_config` names the path from the file's root.
-
-Frozen dataclasses rather than pydantic: both are hashable static arguments of ``jax.jit``, but
-pydantic's ``model_copy(update=...)``, its way to derive a variant of a config (which the
-baselines and the selection do all the time), skips validation, while ``dataclasses.replace``
-runs ``__post_init__``; and the one-line ``key.path: message`` errors take a few lines here.
+dotted key path, e.g. ``"fit.clustering.n_rules: must be null or in 1..256, got 0"``: a config built
+in Python names its own section (``"clustering.n_rules: ..."``), one loaded by :func:`from_dict` or
+:func:`load_config` the path from the file's root.
 """
 
 from __future__ import annotations

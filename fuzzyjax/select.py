@@ -1,21 +1,13 @@
 """Model selection by K-fold cross-validation grouped by ``groups`` (e.g. trial ids).
 
-A fold holds out whole groups, assigned as scikit-learn's ``GroupKFold`` does (largest group
-first, each to the fold with the fewest samples so far; ties broken by the seed), so a
-correlated series never has its neighbours on both sides of a split. The rule structure's
-starting centres come from the premises of all training samples (subtractive clustering never
-reads a target); each fold's fuzzy c-means, scaler, LS and training see only its own training
-groups, and no held-out sample ever steers a fit.
-
-The training length is a candidate setting like the others: fold fits train on all their
-training groups (no early-stopping hold-out, which would shrink them further and make the
-folds' models worse than the refit's) and are scored after each of ``select.epochs``. The
-winner is refitted on all the data for its number of epochs, again without a hold-out, so the
-refit is the procedure the cross-validation scored.
-
-Candidates: structures (membership x degree x rule count) run one after another; for each, all
-folds x strengths (ridge x degree penalty) are one vmapped fit, read off at every candidate
-epoch. The score is the pooled held-out mean squared error in output units.
+Folds hold out whole groups, assigned as scikit-learn's ``GroupKFold`` (largest group first, each
+to the fold with the fewest samples so far; ties broken by the seed). Structures (membership x
+degree x rule count) run one after another; for each, all folds x strengths (ridge x degree penalty)
+are one vmapped fit, scored by the pooled held-out MSE in output units after each of
+``select.epochs``. The starting centres come from the premises of all training samples (subtractive
+clustering reads no target); each fold's fuzzy c-means, scaler, LS and training see only its own
+training groups, without an early-stopping hold-out, and the winner is refitted on all the data for
+its number of epochs, again without one, so the refit is the procedure the cross-validation scored.
 """
 
 from __future__ import annotations

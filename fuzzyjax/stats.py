@@ -30,23 +30,16 @@ def _scores(name: str, x) -> np.ndarray:
 def paired_difference(a, b, confidence: float = 0.95) -> dict:
     """Paired comparison of per-seed scores ``a`` and ``b`` (each ``(S,)``, lower is better).
 
-    Returns a dict of floats (``n`` an int):
-
-    - ``n``: number of pairs; ``mean_a``, ``mean_b``: the means of ``a`` and ``b``;
-    - ``mean_diff``: the mean of ``d = a - b`` (negative: ``a`` is lower on average);
-    - ``ci_low``, ``ci_high``: the ``confidence`` interval of the mean difference from the t
-      distribution with ``n - 1`` degrees of freedom, ``mean ± t · sd(d, ddof=1) / sqrt(n)``
-      (NaN for ``n < 2``);
-    - ``p``: the two-sided Wilcoxon signed-rank p of ``d``; zero differences are dropped
-      (Wilcoxon's convention). Exact for up to :data:`EXACT_MAX_N` non-zero differences without
-      ties in ``|d|``; otherwise scipy's ``method="auto"`` choice (a normal approximation with
-      tie correction, or a permutation test for small tied samples). NaN for ``n < 2`` and when
-      every difference is zero;
-    - ``wins``: the fraction of seeds with ``a < b`` (ties count as no win);
-    - ``confidence``: the confidence level used.
-
     Raises ``ValueError`` naming the argument for inputs that are not 1-D, empty, non-finite or
     of different shapes, and for a ``confidence`` outside (0, 1).
+
+    Returns:
+      A dict of floats: ``n`` (int) pairs; ``mean_a``, ``mean_b``; ``mean_diff``, the mean of ``d = a - b``
+      (negative: ``a`` is lower); ``ci_low``, ``ci_high``, its ``confidence`` interval from the t distribution,
+      ``mean ± t · sd(d, ddof=1) / sqrt(n)``; ``p``, the two-sided Wilcoxon signed-rank p of the non-zero ``d``
+      (exact for up to :data:`EXACT_MAX_N` of them without ties in ``|d|``, else scipy's ``method="auto"``);
+      ``wins``, the fraction of seeds with ``a < b``; ``confidence``. ``ci_*`` and ``p`` are NaN for ``n < 2``,
+      ``p`` also when every difference is zero.
     """
     a, b = _scores("a", a), _scores("b", b)
     if a.shape != b.shape:

@@ -1,17 +1,10 @@
 """Vectorised sweeps: many fits of one model on one data set, differing only in sample weights
 (training fraction, split seed) and PRNG key, as one compiled computation.
 
-Each sweep point is a full :func:`fuzzyjax.fit_rules` (FCM, robust LS, fine-tuning); the points
-run through ``jax.lax.map`` with ``batch_size`` points vmapped at a time, so memory is bounded
-while the whole sweep remains one jitted program (no Python loop of fits). ``batch_size="auto"``
-(the default) takes as many points as the device's free memory holds by the memory model of
-:mod:`fuzzyjax.memory`; predictions stream over chunks of ``chunk_size`` samples the same way.
-
-Sharding: the points are independent, so they are split over the devices of a 1-D
-:class:`jax.sharding.Mesh` (axis ``"points"``, :func:`point_mesh`); each device runs the same
-``lax.map`` over its own block of ``P / devices`` points (``batch_size`` is the per-device memory
-bound) while the data ``z, u, y`` are replicated. ``P`` is padded to a multiple of the device
-count with copies of the last point and the padding is dropped from the results. See
+Each point is a full :func:`fuzzyjax.fit_rules`; the points run through ``jax.lax.map`` with
+``batch_size`` of them vmapped at a time per device (``"auto"``: as many as the device's free
+memory holds by :mod:`fuzzyjax.memory`), split over the devices of a 1-D mesh (:func:`point_mesh`)
+with the data replicated, and predictions stream over chunks of ``chunk_size`` samples; see
 ``docs/performance.md``.
 """
 
@@ -85,19 +78,11 @@ def _over_points(body, mesh: Mesh | None, n_sharded: int):
     """``body(*sharded, *replicated)`` as is (``mesh=None``) or run per device on its block of
     the leading axis of the first ``n_sharded`` arguments, the rest replicated.
 
-    ``shard_map`` rather than ``jit`` with ``in_shardings``/``out_shardings``: ``lax.map`` with
-    ``batch_size`` reshapes the points axis to ``(steps, batch)`` and scans over ``steps``, so
-    under automatic partitioning the sharded axis becomes a loop axis. Checked on jax 0.10
-    (2 CPU devices, ``lax.map(batch_size=2)`` of a while loop over 8 sharded points): XLA
-    all-gathers the points and every device runs all 4 steps — replicated work, no speed-up.
-    ``shard_map`` states the split instead: every device runs the unchanged ``lax.map`` over
-    its own ``P / devices`` points, ``batch_size`` bounds each device's memory, and there is no
-    communication (the points are independent), so the per-point numbers are those of the
-    single-device program up to float32 reassociation.
-
-    ``check_vma=False``: the varying-across-devices type checks guard collectives, and there
-    are none; with them on, every loop carry started from a constant in the fit (FCM, IRLS,
-    training) would need a ``pcast`` to "varying" in modules that know nothing of meshes.
+    ``jax.shard_map``, not ``jit`` with shardings (automatic partitioning makes the sharded axis
+    the loop axis of ``lax.map``'s scan; docs/performance.md): every device runs the unchanged
+    ``lax.map`` over its own ``P / devices`` points without communication, so the per-point
+    numbers are the single-device program's up to float32 reassociation. ``check_vma=False``:
+    there are no collectives to check.
     """
     if mesh is None:
         return body
@@ -123,11 +108,9 @@ def _stop_counts(weights, val_weights, keys, config):
 def _stop_rows(config: FitConfig, weights, val_weights, keys) -> int | None:
     """``fit_rules``' static ``stop_rows`` for these points (``(P, N)`` weights, ``(P,)`` keys,
     as ``_fit_points`` derives each fit's key): the most early-stopping rows of any point,
-    rounded up; ``None`` (all rows) without fine-tuning or when that is all rows anyway.
-
-    Early stopping's loss is the sweep's hot spot on CPU (docs/performance.md): each epoch it
-    predicted all ``N`` rows of every point though a point's validation rows are 0.2–18 % of
-    them."""
+    rounded up; ``None`` (all rows) without fine-tuning or when that is all rows anyway. Early
+    stopping's loss, the sweep's hot spot on CPU, then runs over a point's validation rows, a
+    small part of ``N``, instead of all rows (docs/performance.md)."""
     if config.finetune.epochs == 0:
         return None
     most = int(np.max(_stop_counts(weights, val_weights, keys, config)))
@@ -155,8 +138,8 @@ def _predict_points(config: FitConfig, params: Params, z, u, batch_size, chunk_s
         if chunk_size is None or chunk_size >= z.shape[0]:  # all samples at once
             return predict_batch(p, z, u)
         # chunk_size samples per step, the last chunk padded with zero rows (finite outputs,
-        # dropped): one loop body, so one chunk's temporaries (a separate remainder call had
-        # its own, twice the memory); each step sees its chunk as a batch, as KM needs
+        # dropped): one loop body, so one chunk's temporaries (a separate remainder call would
+        # hold its own too); each step sees its chunk as a batch, as KM needs
         n = z.shape[0]
         n_chunks = -(-n // chunk_size)
         chunks = tuple(
@@ -233,17 +216,18 @@ def _plan(
 def fit_many(
     config: FitConfig, z, y, u, weights, val_weights, keys, batch_size="auto", devices: int | None = None
 ) -> Params:
-    """Fit ``config`` once per row of ``weights, val_weights: (P, N)`` (training and early-stopping
-    samples; an all-zero validation row falls back to a random sample split) with ``keys: (P,)``;
-    ``z: (N, d)``, ``y: (N, m)``, ``u: (N, q)`` the signal vector. Returns stacked
-    :class:`Params` (leading axis ``P``). ``config.clustering.n_rules`` must be set (the rule
-    count is static).
+    """Fit ``config`` (``clustering.n_rules`` set: the rule count is static) once per sweep point.
 
-    ``devices`` (``None``: all visible, 1: no sharding; see :func:`point_mesh`) split the points
-    over a mesh; ``batch_size`` points are vmapped at a time on each device (``"auto"``: as many
-    as the memory model of :mod:`fuzzyjax.memory` fits in the device's free memory). The result
-    is sharded along ``P`` when ``P`` divides evenly (else the padding is cut off and the layout
-    is left to JAX)."""
+    Args:
+      z, y, u: (N, d) premises, (N, m) targets, (N, q) signals.
+      weights, val_weights: (P, N) training and early-stopping weights of each point (an all-zero
+        validation row: a random sample split). keys: (P,).
+      batch_size: points vmapped at a time per device (``"auto"``: from :mod:`fuzzyjax.memory`).
+      devices: devices the points are split over (``None``: all visible, 1: no sharding; :func:`point_mesh`).
+
+    Returns:
+      Stacked :class:`Params` (leading axis ``P``), sharded along ``P`` when it divides evenly.
+    """
     _check_rules(config)
     mesh = point_mesh(devices)
     n = weights.shape[0]
@@ -311,18 +295,15 @@ def evaluate(
 ) -> dict:
     """Fit and score ``config`` at every sweep point.
 
-    ``z, u: (trials, T, .)``, ``y_train, y_test: (trials, T, m)`` (the training targets may be
-    corrupted copies of the test ones); ``train_masks: (P, trials)`` bool, the rest of the trials
-    is each point's test set; ``val_masks: (P, trials)`` the training trials held out for early
-    stopping (``None``: a random sample split inside each fit); ``keys: (P,)``; ``levels: (trials,)`` depth
-    levels. Returns a dict
-    of NumPy arrays with leading axis ``P``: the :func:`fuzzyjax.metrics.summary` entries over
-    all test trials, and the same per level under ``"level<k>/<name>"``.
+    Args:
+      z, u: (trials, T, .). y_train, y_test: (trials, T, m); the training targets may be corrupted copies.
+      train_masks: (P, trials) bool, each point's training trials (the rest its test set). keys: (P,).
+      levels: (trials,) depth levels. val_masks: (P, trials) early-stopping trials (``None``: a sample split).
+      batch_size, devices, chunk_size: as :func:`fit_many` and :func:`predict_many` (``"auto"``: memory model).
 
-    ``devices``: how many devices the points are split over (``None``: all visible, 1: one
-    device; see :func:`fit_many`); ``batch_size`` points are vmapped at a time on each device
-    and their test predictions made ``chunk_size`` samples at a time (``"auto"``: both from the
-    memory model, :mod:`fuzzyjax.memory`; see :func:`predict_many`).
+    Returns:
+      A dict of NumPy arrays with leading axis ``P``: the :func:`fuzzyjax.metrics.summary` entries over all
+      test trials, and per level under ``"level<k>/<name>"``.
     """
     _check_rules(config)
     mesh = point_mesh(devices)

@@ -1,22 +1,14 @@
 """Training after the LS initialisation with optax, epochs inside ``lax.while_loop``.
 
-Three methods (``FinetuneConfig.method``). ``"gradient"``: the optimiser moves every parameter.
-``"hybrid"`` (variable projection; Golub & Pereyra 1973, ANFIS's hybrid rule of Jang 1993):
-the consequents ``theta`` always sit at the penalised LS optimum ``theta*(p)`` of the premise
-parameters ``p`` (:func:`solve_consequents`), and ``p`` moves along the gradient of
-``L(p, theta*(p))``. ``"lm"`` keeps that projection and moves ``p`` by Levenberg–Marquardt
-steps of optimistix on the residuals of the same objective (:func:`lm_residuals`). Where the LS minimises exactly
-the training objective (``lstsq.mode:
-global``, no Huber, MSE loss) that gradient is ``dL/dp`` at fixed ``theta*`` (the envelope
-theorem), so ``theta*`` enters as a constant; otherwise the gradient runs through the solve.
-The consequent penalty (``Batch.penalty``, the LS's ridge and degree penalty) is part of the
-training objective of both methods, never of the validation loss.
-
-Early stopping keeps the parameters with the best validation loss seen so far, *including the
-starting point*, so fine-tuning from the LS solution can only improve or keep the validation
-error. The whole loop state is one :class:`TrainState` pytree (what a checkpoint stores), and
-:func:`run_epochs` continues from any saved state, so a run split into pieces reproduces an
-uninterrupted run bit for bit.
+Three methods (``FinetuneConfig.method``): ``"gradient"`` moves every parameter with the optimiser;
+``"hybrid"`` (variable projection; Golub & Pereyra 1973, ANFIS's hybrid rule of Jang 1993) keeps the
+consequents at the penalised LS optimum ``theta*(p)`` of the premise parameters ``p``
+(:func:`solve_consequents`) and moves ``p`` along the gradient of ``L(p, theta*(p))``; ``"lm"`` moves
+``p`` by optimistix's Levenberg–Marquardt steps on the residuals of that objective (:func:`lm_residuals`).
+The consequent penalty (``Batch.penalty``) is part of the training objective, never of the validation loss.
+Early stopping keeps the best parameters by validation loss, the starting point included, and the
+loop state is one :class:`TrainState` (what a checkpoint stores), which :func:`run_epochs` continues
+exactly: a run split into pieces equals an uninterrupted one bit for bit.
 """
 
 from __future__ import annotations

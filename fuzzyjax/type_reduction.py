@@ -44,26 +44,18 @@ _KM_CHUNK_VALUES = 16384  # rule values per CPU chunk: 64 KiB per float32 array,
 def karnik_mendel(w_lower: jax.Array, w_upper: jax.Array, y: jax.Array, eps: float = 1e-30):
     """Exact Karnik–Mendel type reduction: the output interval ``[y_l, y_r]``.
 
-    ``w_lower, w_upper, y: (..., R)`` (any leading batch dims; ``0 <= w_lower <= w_upper``).
-    Returns ``(y_l, y_r)``, each ``(...)``.
+    The KM iteration (Mendel 2017, Sec. 7.3) per sample: ``t <- centroid(w(t))``, Newton's method on the
+    decreasing piecewise-linear ``g(t) = sum_i w_i(t) (y_i - t)`` (``w_upper`` for ``y_i <= t``, else ``w_lower``;
+    upwards likewise for ``y_r``) from the centroid of ``(w_lower + w_upper) / 2``, exact after at most ``R + 1``
+    improving steps of ``O(R)``, without a sort; on CPU in cache-sized chunks of ``_KM_CHUNK_VALUES`` rule values
+    (docs/performance.md). Gradients: a custom JVP with the final switch sets held fixed.
 
-    The KM iteration itself (Mendel 2017, Sec. 7.3), vectorised over samples: ``y_l`` is the root
-    of ``g(t) = sum_i w_i(t) (y_i - t)`` with ``w_i(t) = w_upper`` for ``y_i <= t`` and
-    ``w_lower`` otherwise (a rule with ``y_i = t`` does not move the mean, so ties need no
-    split); ``t <- centroid(w(t))`` is Newton's method on this decreasing piecewise-linear ``g``.
-    From the centroid of ``(w_lower + w_upper) / 2`` every step that lowers ``t`` shrinks the set
-    ``{y_i <= t}``, so it stops, exactly at the fixed point, after at most ``R + 1`` improving
-    steps (typically 2–3); a sample is done at the first step that does not lower ``t``
-    (``y_r`` likewise upwards with ``{y_i >= t}``). No sort (XLA:CPU runs a sort with a scalar
-    comparator per comparison) and ``O(R)`` per step instead of the ``O(R^2)`` of trying every
-    rule as the switch point, which XLA:CPU stopped vectorising beyond 16 rules (8 s at 64 rules
-    and 10^6 samples). Two layout choices, both measured on CPU (docs/performance.md): the rules
-    are reduced as ``(R / 8, 8)`` blocks, first over the blocks with 8 lanes kept (XLA:CPU emits
-    that as AVX2 vector adds; the flat reduction over the minor rule axis came out scalar, 2x
-    slower at 64 rules), and on CPU the samples go through the while loop in chunks of 16384 / R
-    (a chunk's arrays stay in cache, and each chunk stops at its own slowest sample; on GPU all
-    samples run in one loop). Gradients: a custom JVP with the final switch sets held fixed
-    (piecewise the same function).
+    Args:
+      w_lower, w_upper, y: (..., R), any leading batch dims, with ``0 <= w_lower <= w_upper``.
+      eps: added to the centroids' denominators.
+
+    Returns:
+      ``(y_l, y_r)``, each ``(...)``.
     """
     dtype = jnp.result_type(w_lower, w_upper, y)
     w_lower, w_upper, y = (a.astype(dtype) for a in jnp.broadcast_arrays(w_lower, w_upper, y))
@@ -108,8 +100,8 @@ def _km_chunked(lo, hi, y, eps):
 
     def body(i, out):
         # the last chunk is shifted back to end at n (its overlap is computed twice, to the
-        # same values): slicing the inputs in place, where padding the sample axis copied them
-        # all (+30 ns per sample at 16 rules, +110 ns at 64, 10^6 samples on CPU)
+        # same values): the inputs are sliced in place, where padding the sample axis would copy
+        # them all
         start = jnp.minimum(i * chunk, n - chunk)
         ends = _km_whole(*(jax.lax.dynamic_slice_in_dim(a, start, chunk) for a in (lo, hi, y)), eps)
         return tuple(jax.lax.dynamic_update_slice_in_dim(o, t, start, 0) for o, t in zip(out, ends))

@@ -1,20 +1,13 @@
 """Training runs from a :class:`~fuzzyjax.cli.run_config.TrainConfig`: what ``fuzzyjax train``,
 ``evaluate`` and ``record`` call.
 
-A run folder (``cfg.output``) holds::
-
-    config.yaml         the fully resolved config
-    checkpoints/<step>/ TrainState + config (fuzzyjax.checkpoint), every ``checkpoint.every`` epochs
-    model/              the best parameters (fuzzyjax.checkpoint.save_model)
-    metrics.json        test metrics, overall and per depth level
-    recording.rrd       written by :func:`record`
-
-Resuming: the rule centres, LS initialisation and validation samples are recomputed from the
-data and ``cfg.seed`` (deterministic), the fine-tuning state comes from the latest checkpoint,
-and fine-tuning goes on in the same pieces of ``checkpoint.every`` epochs. Because
-:func:`fuzzyjax.train.run_epochs` continues a state exactly, the final parameters equal an
-uninterrupted run's bit for bit. An interruption (Ctrl-C) between or inside pieces leaves the
-last saved checkpoint complete (orbax writes a step beside and renames it).
+A run folder (``cfg.output``) holds ``config.yaml`` (the resolved config), ``checkpoints/<step>/``
+(:mod:`fuzzyjax.checkpoint`, every ``checkpoint.every`` epochs), ``model/`` (the best parameters),
+``metrics.json`` (test metrics, overall and per depth level) and ``recording.rrd`` (:func:`record`).
+A resumed run recomputes the rule centres, LS initialisation and validation samples from the data
+and ``cfg.seed``, continues fine-tuning from the latest checkpoint in the same pieces and ends with
+an uninterrupted run's parameters bit for bit; an interruption (Ctrl-C) leaves the last saved
+checkpoint complete.
 """
 
 from __future__ import annotations

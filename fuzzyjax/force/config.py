@@ -36,7 +36,7 @@ def _check_models(models, batch_size) -> None:
 
 def _check_devices(devices, path: str) -> None:
     # only >= 1 here: the visible device count is checked when the sweep runs
-    # (fuzzyjax.sweep.point_mesh), since asking JAX at load time would start its backend
+    # (fuzzyjax.sweep.point_mesh), because asking JAX at load time would start its backend
     # before a multi-host job could call jax.distributed.initialize()
     check(devices is None or devices >= 1, path, f"must be null (all visible devices) or >= 1, got {devices}")
 

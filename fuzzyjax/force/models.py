@@ -1,17 +1,13 @@
 """The comparison models of the force experiment, all as configurations of one fuzzy model.
 
-Every model shares the premise ``z = [x, v, v(k+1)]`` and the signal vector
-``u = [a, v, x, 1]`` of :func:`fuzzyjax.dynamics_inputs` (``a = (v(k+1) - v(k)) / dT``), and is
-fitted and evaluated through the same :func:`fuzzyjax.fit_rules` / ``predict`` path:
-
-- ``lkv`` — linear Kelvin–Voigt, ``F = K x + C v + f`` with full ``n x n`` matrices ``K, C``
-  (cross-axis terms included), by plain least squares: one rule, degree 0, ``u = [v, x, 1]``.
-- ``ts`` — type-1 Takagi–Sugeno fuzzy model with first-order consequents
-  ``F = M_l a + C_l v + K_l x + f_l`` (constant matrices per rule), same clustering.
-- ``pfmb`` — type-1 polynomial fuzzy model: the same consequents with every matrix element a
-  polynomial in ``z`` (the paper's model without the type-2 interval).
-- ``it2pfmbl`` — the full IT2 model (LS initialisation + gradient fine-tuning);
-  ``it2pfmbl_ls`` the same after the LS initialisation only.
+Every model shares the premise ``z = [x, v, v(k+1)]`` and the signal vector ``u = [a, v, x, 1]``
+of :func:`fuzzyjax.dynamics_inputs` (``a = (v(k+1) - v(k)) / dT``) and the same
+:func:`fuzzyjax.fit_rules` / ``predict`` path: ``lkv``, linear Kelvin–Voigt ``F = K x + C v + f``
+with full ``n x n`` matrices ``K, C`` by plain least squares (one rule, degree 0, ``u = [v, x, 1]``);
+``ts``, type-1 Takagi–Sugeno with consequents ``F = M_l a + C_l v + K_l x + f_l`` (constant matrices
+per rule); ``pfmb``, the same with every matrix element a polynomial in ``z`` (the paper's model
+without the type-2 interval); ``it2pfmbl``, the full IT2 model (LS initialisation + fine-tuning);
+``it2pfmbl_ls``, the same after the LS initialisation only.
 """
 
 from __future__ import annotations

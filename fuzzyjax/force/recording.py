@@ -1,17 +1,11 @@
 """Rerun recordings (``.rrd``) of test trials and training, for browsing in the Rerun viewer.
 
-Entity tree of one recording::
-
-    trials/<depth>/<name>/force/<axis>/{measured,predicted,lower,upper,error}   on "time" (s)
-    trials/<depth>/<name>/position          x, y, z series                     on "time"
-    trials/<depth>/<name>/press_depth                                           on "time"
-    trials/<depth>/<name>/firing/rule_<l>   normalised rule firing (sums to 1) on "time"
-    training/loss/{train,val}                                                   on "epoch"
-
-``lower`` / ``upper`` are the IT2 (Karnik–Mendel) output interval, ``error = predicted -
-measured``. Every series is one columnar ``send_columns`` call (no Python loop over samples),
-sent to a recording stream created for the call rather than rerun's global one, so calls do
-not interfere.
+A trial is logged under ``trials/<depth>/<name>/`` on the timeline ``"time"`` [s]:
+``force/<axis>/{measured,predicted,lower,upper,error}`` (``lower`` / ``upper`` the IT2
+Karnik–Mendel interval, ``error = predicted - measured``), ``position`` (x, y, z series),
+``press_depth`` and ``firing/rule_<l>`` (normalised rule firing, summing to 1); the loss curve is
+``training/loss/{train,val}`` on ``"epoch"``. Every series is one columnar ``send_columns`` call to
+a recording stream created for the call (not rerun's global one), so calls do not interfere.
 """
 
 from __future__ import annotations

@@ -1,28 +1,16 @@
 """The Robotic Partner (RP): IT2 PFMBL models of the right hand learned from human–human
 demonstrations of the peg transfer, and the closed loop with an unseen operator.
 
-Data form (a documented variant of the paper's ``[x(k), v(k), y(k)]``).  What the partner can
-observe at step ``k`` is its goal-relative state
-
-    x(k) = [e_B, e_T, θ_L, θ_R]   (8,)
-    e_B = (block − hold offset) − p_R     where its grasp point must go to hold the block
-    e_T = (target peg, drop height) − block   where the block must go
-    θ_L, θ_R                              the operator's and its own jaw opening
-
-``h_mt`` outputs the right hand's command velocity as the demonstrator produced it,
-``y = v_R(k) = (c_R(k) − c_R(k−1)) / ΔT`` (3,), low-pass filtered (a moving average over
-``smooth_s``, which removes the 8–12 Hz tremor the demonstrators add); ``h_ga`` outputs the
-jaw opening the demonstrator commands ``grip_lookahead_s`` later, ``y = θ_R(k + h)``, from ``x``
-without ``θ_R`` (7,): anticipation, because the demonstrator closes or opens the jaws only
-after it has arrived, and a model of the present opening at the arrival state averages the
-many arriving samples (still closed) with the few of the act itself.  The premise is ``z = x``
-and the signal vector ``u = [x, 1]``, so every rule is ``y = K_l(z)·x + f_l(z)`` with polynomial
-``K_l, f_l``: the paper's consequent without the ``M·a`` and ``C·v`` terms.  The partner's own
-next velocity is what it must produce, so it cannot sit in the premise, and a cloned policy
-that sees its own velocity (or, for the jaws, its own opening) learns ``y(k) ≈ y(k−1)`` and
-never starts (causal confusion).  The partner integrates the velocity into its position
-command (speed limit ``max_speed``, clipped to the workspace) and closes or opens its jaws when
-the predicted opening crosses the midpoint (a binary gripper decision from ``h_ga``).
+Its data form is a variant of the paper's ``[x(k), v(k), y(k)]`` (``docs/results.md``). The partner
+observes its goal-relative state ``x(k) = [e_B, e_T, θ_L, θ_R]`` (8,): ``e_B = (block − hold offset) −
+p_R``, where its grasp point must go to hold the block, ``e_T = (target peg, drop height) − block``,
+where the block must go, and the operator's and its own jaw openings. ``h_mt`` predicts the
+demonstrator's command velocity ``v_R(k) = (c_R(k) − c_R(k−1)) / ΔT`` (3,) averaged over ``smooth_s``;
+``h_ga`` predicts, from ``x`` without ``θ_R`` (7,), the opening commanded ``grip_lookahead_s`` later.
+With ``z = x`` and ``u = [x, 1]`` every rule is ``y = K_l(z)·x + f_l(z)`` (the paper's consequent
+without ``M·a`` and ``C·v``). The partner integrates the velocity into its position command (at most
+``max_speed``, clipped to the workspace) and closes or opens its jaws when the predicted opening
+crosses the midpoint.
 """
 
 from __future__ import annotations

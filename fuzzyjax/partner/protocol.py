@@ -1,22 +1,15 @@
 """The shared-control experiment: demonstrations → partner models → closed loop.
 
-Protocol (``configs/partner.yaml``):
-
-1. Human–human demonstrations: operators A and B each play both hands
-   (``demos_per_operator`` randomised episodes each); a stratified ``holdout_fraction`` of
-   them is kept out of the fit.
-2. For every partner model (IT2 PFMBL, and the type-1 polynomial and T-S baselines): fit
-   ``h_mt`` and ``h_ga`` on the training demonstrations; trajectory error on the held-out ones.
-3. Closed loop with the unseen operator C on the left and the partner on the right, over
-   ``episodes`` randomised poses; the same episodes with C driving both hands alone.
-4. Measures: success, completion time, workload (below), written by
-   :mod:`fuzzyjax.partner.report`.
-
-Workload: the operator's *engaged hand-time*, summed over the hands the operator drives, of
-the time each hand is busy with the task (from leaving its initial wait to entering its final
-idle phase, waits for the other hand included), and the hand path length over that time.
-``workload_reduction = 1 − mean engaged time with the partner / mean engaged time alone``, on
-the same episodes (poses, C's style draws and keys are shared by the two conditions).
+Protocol (``configs/partner.yaml``): operators A and B each demonstrate both hands
+(``demos_per_operator`` randomised episodes, a stratified ``holdout_fraction`` kept out of the fit);
+every partner model (IT2 PFMBL, the type-1 polynomial and T-S baselines) fits ``h_mt`` and ``h_ga`` on
+the training demonstrations and is scored by its trajectory error on the held-out ones; the unseen
+operator C then runs ``episodes`` randomised poses with the partner on the right hand, and the same
+episodes alone. Measures (:mod:`fuzzyjax.partner.report`): success, completion time and workload, the
+operator's *engaged hand-time* (summed over the hands the operator drives, each from leaving its
+initial wait to entering its final idle phase, waits for the other hand included) and the hand path
+over it; ``workload_reduction = 1 − mean engaged time with the partner / mean engaged time alone`` on
+the same episodes (poses, C's style draws and keys shared by the two conditions).
 """
 
 from __future__ import annotations

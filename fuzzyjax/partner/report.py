@@ -1,12 +1,10 @@
 """Outputs of the shared-control experiment: ``summary.json``, Fig. 4-like plots, a Rerun file.
 
-``summary.json`` holds the IT2 partner's headline measures at the top level
-(``success_rate``, ``completion_s_median``, ``completion_s_p90``, ``workload_reduction``,
-``n_episodes``) and every condition under ``conditions``.  Rerun entity tree::
-
-    episodes/<i>/left/path, right/path, block/path      3-D trajectories (static)
-    episodes/<i>/{left,right,block}/position            moving points on "time"
-    episodes/<i>/theta/{left,right}                     jaw openings on "time"
+``summary.json`` holds the IT2 partner's headline measures at the top level (``success_rate``,
+``completion_s_median``, ``completion_s_p90``, ``workload_reduction``, ``n_episodes``) and every
+condition under ``conditions``; the Rerun file holds per episode ``episodes/<i>/{left,right,block}/path``
+(static 3-D trajectories), ``episodes/<i>/{left,right,block}/position`` (moving points on ``"time"``)
+and ``episodes/<i>/theta/{left,right}`` (jaw openings on ``"time"``).
 """
 
 from __future__ import annotations

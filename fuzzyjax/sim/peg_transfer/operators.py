@@ -1,19 +1,15 @@
 """Scripted "human" operators for the peg transfer: styles and the two hands' task scripts.
 
-A hand is a small finite-state machine written for one episode in JAX (vmapped by the caller).
-Each phase is a *move*, a *grip* (the jaw opening driven to a goal along a minimum-jerk profile
-over the style's grip time) or a *wait* (for an observed event, then the style's reaction
-delay).  A move is a feedback reach toward a target that may move (a block carried by the
-other hand), after the crossover model of the human operator (McRuer & Jex 1967): the desired
-velocity points at the target, saturates at the style's speed and falls off within
-``SLOW_RADIUS`` of it, turned sideways by the style's curvature (a spiral that still converges,
-the turn vanishing at the target), and the hand follows it through a first-order
-neuromuscular lag ``LAG``.  It ends within ``ARRIVED`` of the target.  The style sets the speed, the path curvature, the
-hesitation before a phase, the tremor, the reaction delay, the grip timing and the aiming
-error; every episode draws its own style around the operator's nominal one.
-
-The scripts follow the paper's task (Fig. 3c): the left hand picks the block up from the start
-peg and hands it over; the right hand receives it, carries it to the target peg and drops it.
+A hand is a small finite-state machine for one episode in JAX (vmapped by the caller) that follows
+the paper's task (Fig. 3c: the left hand picks the block up from the start peg and hands it over, the
+right hand receives it, carries it to the target peg and drops it) in phases: a *move*, a feedback
+reach toward a target that may move, after the crossover model of the human operator (McRuer & Jex
+1967: the desired velocity points at the target, saturates at the style's speed, falls off within
+``SLOW_RADIUS``, is turned sideways by the style's curvature and is followed through the
+neuromuscular lag ``LAG``; it ends within ``ARRIVED``); a *grip* (the jaw opening driven to a goal
+along a minimum-jerk profile over the style's grip time); or a *wait* (for an observed event, then
+the style's reaction delay). Every episode draws its own style (speed, curvature, hesitation, tremor,
+reaction delay, grip timing, aiming error) around the operator's nominal one.
 """
 
 from __future__ import annotations

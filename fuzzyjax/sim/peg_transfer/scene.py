@@ -1,21 +1,15 @@
 """MJX bimanual peg transfer: two Cartesian grippers, a peg board and a block with a hole.
 
-Scene (``assets/peg_transfer.xml``): the left gripper is the operator's, the right one the
-Robotic Partner's (or the operator's second hand when the operator works alone).  Each gripper
-is a Cartesian position servo (x, y, z) with a jaw opening ``θ``; the block is a free body
-(a square ring around a hole) that rests on the board around a peg.
-
-Simplification: the grasp is a weld between block and wrist that
-switches on when a gripper's jaws close (``θ`` falls below ``theta_grasp``) while its hold
-point is within ``grasp_reach`` of the block centre, and off when the jaws open; the soft weld
-then pulls the block into the jaws over its time constant.  Jaws and grippers do not collide.
-Everything else is MuJoCo's contact physics: the block rests on the board, is lifted off a
-peg only when it is raised straight up along it, slides down a peg when dropped over it within
-the clearance of the hole, and falls or lands on a peg top and tips over when released
-anywhere else.
-
-One episode is ``jax.lax.scan`` over control steps (``control_dt``), each running
-``control_dt / dt`` physics steps; ``make_rollout`` returns the jitted, vmapped batch.
+Scene (``assets/peg_transfer.xml``): the left gripper is the operator's, the right one the Robotic
+Partner's (or the operator's second hand when the operator works alone); each is a Cartesian position
+servo (x, y, z) with a jaw opening ``θ``, and the block is a free body (a square ring around a hole)
+resting on the board around a peg. The grasp is a simplification: a soft weld between block and
+wrist that switches on when a gripper's jaws close (``θ`` below ``theta_grasp``) with its hold point
+within ``grasp_reach`` of the block centre, and off when they open; jaws and grippers do not collide.
+Everything else is MuJoCo's contact physics (the block lifts off a peg only straight up along it,
+slides down a peg when dropped within the hole's clearance, and falls or tips over elsewhere). An
+episode is a ``jax.lax.scan`` over control steps of ``control_dt / dt`` physics steps;
+``make_rollout`` returns that one-episode rollout (pure, jit- and vmap-able).
 """
 
 from __future__ import annotations

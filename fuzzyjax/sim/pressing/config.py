@@ -58,7 +58,7 @@ class MaterialConfig(Config):
     exponent: float = bounded(1.6, 1.0, 4.0, doc="stiffening exponent p: F ∝ depth^p")
     damping: float = bounded(200.0, 0.0, doc="viscous coefficient at depth_ref [N s/m]")
     # Silicone rubber is grippy (μ ≈ 0.6–1.5).  Below 0.6 the pyramidal soft contact with the
-    # per-step solref rewrite chatters in a steady press (measured: 0.3 N rms at μ = 0.3).
+    # per-step solref rewrite chatters in a steady press.
     friction: float = bounded(1.0, 0.6, 2.0, doc="Coulomb friction coefficient")
     stiffness_spread: float = bounded(0.05, 0.0, 1.0, doc="per-trial log-normal σ of stiffness")
     damping_spread: float = bounded(0.1, 0.0, 1.0, doc="per-trial log-normal σ of damping")
@@ -153,8 +153,8 @@ class PressingConfig(Config):
         p, ph, b, r = c.pressing, c.physics, c.block, c.robot
         if not 0 < p.depths[0] < p.depths[1] < p.depths[2]:
             raise ConfigError("pressing.depths", f"must be positive and increasing, got {list(p.depths)}")
-        # Half the block must stay below the deepest press: deeper than that the "block" is no
-        # longer a thick elastic layer and the tip would approach the rigid support.
+        # Half the block must stay below the deepest press: deeper than that the "block" is not a
+        # thick elastic layer and the tip would approach the rigid support.
         if c.max_depth > 0.5 * b.thickness:
             raise ConfigError(
                 "pressing.depths",

@@ -1,30 +1,18 @@
 """Contact of the pressing model: the MJCF scene, MuJoCo's calibrated soft contact and the material law.
 
-Contact model — MuJoCo soft contact, calibrated (not a force law of our own):
-the tip–block contact is MuJoCo's soft constraint with a rising impedance (block ``solimp``
-``d0=0.3 → dw=0.9`` over twice the deepest press: soft onset, depth-scaled damping) and a
-direct ``solref = (-S, -B)``.  In quasi-static pressing MuJoCo's normal force is linear in
-``S`` and ``B``:
-
-    F(pen, ṗen) = S · a(pen) + B · ṗen · b(pen),
-
-where ``a`` and ``b`` depend on the impedance *and on the moving mass* (the soft contact works
-in acceleration units).  ``calibrate`` measures ``a`` and ``b`` on a grid of depths with MuJoCo's
-own inverse dynamics (``mj_inverse`` at rest / at a small velocity on the actual compiled
-model), and each physics step rewrites the block's ``geom_solref`` from the tip's position so
-that the static curve is the physical law of the config, a Hunt–Crossley-type contact:
-
-    F = s(x, y, pen) · [F_ref · (pen/d_ref)^p + c · (pen/d_ref)^p · ṗen],
-
-with ``s`` the smooth stiffness field times a stiff inclusion that is felt only over its
-footprint and below its depth (``material_factor``).  We chose this over a least-squares fit of
-``solimp`` alone because MuJoCo's impedance gives ``F ∝ pen · d(pen)²/(1 - d)``, which cannot
-follow ``pen^p`` for 1 < p < 3 better than about 20 % at shallow depths (measured); the
-per-step ``solref`` rewrite is continuous, costs nothing (mjx-facts) and makes the static
-curve exact, while contact detection, friction cone, constraint solving and the sensor
-reading stay MuJoCo's.  The tip has ``solmix=0``, a positive ``solref`` and zero friction,
-so only the block's parameters count (MuJoCo mixes solref by element-wise minimum for the
-direct format and friction by maximum).
+The tip–block contact is MuJoCo's soft constraint with a rising impedance (block ``solimp``
+``d0=0.3 → dw=0.9`` over twice the deepest press) and a direct ``solref = (-S, -B)``; its
+quasi-static normal force is ``F(pen, ṗen) = S · a(pen) + B · ṗen · b(pen)``, with ``a`` and ``b``
+depending on the impedance and the moving mass. :func:`calibrate` measures ``a`` and ``b`` on a depth
+grid with MuJoCo's own inverse dynamics on the compiled model, and every physics step rewrites the
+block's ``geom_solref`` from the tip's position (:func:`contact_solref`) so that the static curve is
+exactly the config's Hunt–Crossley-type law
+``F = s(x, y, pen) · [F_ref · (pen/d_ref)^p + c · (pen/d_ref)^p · ṗen]``, ``s`` the stiffness field
+times the stiff inclusion (:func:`material_factor`), which MuJoCo's impedance alone
+(``F ∝ pen · d(pen)²/(1 - d)``) cannot follow for 1 < p < 3. Contact detection, friction cone,
+constraint solving and the sensor reading stay MuJoCo's; the tip has ``solmix=0``, a positive
+``solref`` and zero friction, so only the block's parameters count (MuJoCo mixes direct solrefs by
+element-wise minimum and friction by maximum).
 """
 
 from __future__ import annotations

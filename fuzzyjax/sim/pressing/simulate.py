@@ -1,23 +1,16 @@
 """MJX finger-pressing simulator: an H-Man-like robot scanning and pressing a silicone block.
 
-Model (``assets/pressing.xml``): carriages on slide joints x, y and a pressing axis z, each
-driven by a position servo (``gravcomp`` on, masses from the config); a finger with a
-spherical tip below a 6-axis F/T site.  The joint coordinates are the tip's position
-``q = (x, y, h)`` with ``h`` the height of the tip's lowest point above the block surface
-(z = 0), so the penetration is ``pen = -h``.
-
-The contact model: :mod:`fuzzyjax.sim.pressing.contact`.
-
-Sensor: ``force`` is the F/T reading, the wrench the finger applies to the sensor,
-``-(parent→finger force)`` = contact force − finger mass · (acceleration − gravity): pressing
-gives positive ``Fz``, and out of contact it reads the finger weight ``-m g`` plus inertia.
-``contact_force`` is the exact noise-free contact force on the tip, recovered from the same
-sensor and the site's accelerometer.  White noise, a per-trial bias and drift are added after
-the physics.  Samples are taken every ``sample_dt``; sample ``k`` is the state at ``k·ΔT`` and
-the sensor values of the forward pass at that state.
-
-Everything runs in one ``jax.jit(jax.vmap(trial))`` over a ``lax.scan`` of ``mjx.step``, in
-chunks of ``physics.chunk_size`` trials through the same compiled function.
+Model (``assets/pressing.xml``; contact: :mod:`fuzzyjax.sim.pressing.contact`): carriages on slide
+joints x, y and a pressing axis z, each driven by a position servo (``gravcomp`` on, masses from the
+config), and a finger with a spherical tip below a 6-axis F/T site; the joint coordinates are the
+tip's position ``q = (x, y, h)``, ``h`` the height of its lowest point above the block surface
+(z = 0), so ``pen = -h``. ``force`` is the F/T reading, the wrench the finger applies to the sensor
+(contact force − finger mass · (acceleration − gravity): positive ``Fz`` when pressing, the finger
+weight ``-m g`` plus inertia out of contact), with white noise, a per-trial bias and drift added after
+the physics; ``contact_force`` is the exact noise-free contact force on the tip. Sample ``k`` (every
+``sample_dt``) is the state at ``k·ΔT`` and the sensor values of the forward pass at that state. All
+trials run through one ``jax.jit(jax.vmap(trial))`` over a ``lax.scan`` of ``mjx.step``, in chunks of
+``physics.chunk_size`` trials through the same compiled function.
 """
 
 from __future__ import annotations

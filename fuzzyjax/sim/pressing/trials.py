@@ -1,18 +1,13 @@
 """Trial data sets: the ``Trials`` container and its ``.npz`` format.
 
-Shapes (``trials`` trials, ``T`` samples each, ``n = 3`` position axes, ``m = 3`` force axes):
-
-    x              (trials, T, n)  achieved tip position [m] (z: height above the surface)
-    v              (trials, T, n)  tip velocity [m/s]
-    force          (trials, T, m)  noisy F/T sensor reading [N]
-    depth_level    (trials,)       int, 0 shallow / 1 medium / 2 deep
-    dt             ()              sample time ΔT of the stored data [s]
-    contact_force  (trials, T, m)  noise-free contact force on the tip [N]
-    material       {name: (trials,)} per-trial ground-truth material parameters
-    metadata       str             JSON: resolved config and fuzzyjax version
-
-On disk (``save``/``load``) the keys are exactly ``x, v, force, depth_level, dt,
-contact_force, material_<name>…, metadata``.
+Shapes (``trials`` trials, ``T`` samples, ``n = 3`` position and ``m = 3`` force axes): ``x``
+``(trials, T, n)`` achieved tip position [m] (z: height above the surface), ``v`` ``(trials, T, n)``
+tip velocity [m/s], ``force`` ``(trials, T, m)`` noisy F/T sensor reading [N], ``depth_level``
+``(trials,)`` int (0 shallow / 1 medium / 2 deep), ``dt`` ``()`` sample time ΔT [s],
+``contact_force`` ``(trials, T, m)`` noise-free contact force on the tip [N], ``material``
+``{name: (trials,)}`` per-trial ground-truth material parameters, ``metadata`` a JSON str (resolved
+config, fuzzyjax version). On disk (``save``/``load``) the keys are exactly ``x, v, force,
+depth_level, dt, contact_force, material_<name>…, metadata``.
 """
 
 from __future__ import annotations
