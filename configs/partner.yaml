@@ -3,7 +3,7 @@
 scene:
   duration: 36.0          # episode length [s]; the paper's task took up to 27 s
   peg_jitter: 0.015       # pegs placed uniformly ±15 mm around their nominal positions
-demos_per_operator: 60    # human–human demonstrations by A and by B (30 each gave 93 % success)
+demos_per_operator: 60    # human–human demonstrations by A and by B (fewer give a weaker partner)
 holdout_fraction: 0.2
 episodes: 100             # closed-loop episodes with the unseen operator C
 chunk_size: 100

@@ -1,5 +1,5 @@
-# A one-minute run of the partner experiment on a CPU (CI uses an even smaller one); with 8
-# demonstrations per operator the partner is much weaker (62 % success in one run, 98 % with 60).
+# A small run of the partner experiment for a CPU (CI uses an even smaller one); with 8
+# demonstrations per operator the partner is much weaker than with the 60 of configs/partner.yaml.
 scene: {duration: 30.0}
 demos_per_operator: 8
 episodes: 8

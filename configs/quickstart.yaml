@@ -1,4 +1,4 @@
-# Quickstart training run (about 2 minutes on a 2-core CPU):
+# Quickstart training run on the small pressing set (configs/pressing_small.yaml):
 #   fuzzyjax train configs/quickstart.yaml --record
 # Writes runs/quickstart/{config.yaml,checkpoints/,model/,metrics.json,recording.rrd}.
 # Keys not given take the defaults of fuzzyjax.cli.run_config.TrainConfig.
