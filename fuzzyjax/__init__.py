@@ -16,6 +16,7 @@ through ``logging.getLogger("fuzzyjax")`` (progress at INFO); it prints nothing 
 
 import logging
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING
 
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, ModelConfig, SelectConfig
 from fuzzyjax.fit import FitInfo, fit, fit_rules, initial_centres
@@ -29,6 +30,10 @@ except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
 logging.getLogger("fuzzyjax").addHandler(logging.NullHandler())
+
+if TYPE_CHECKING:  # served by __getattr__ below; imported here only so type checkers see them
+    from fuzzyjax.checkpoint import load_model, save_model
+    from fuzzyjax.sim import PressingConfig, Trials, simulate
 
 # loaded when first used: fitting needs neither MuJoCo nor orbax
 _LAZY = {
