@@ -21,7 +21,12 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+C = TypeVar("C", bound="DataclassInstance")  # a config dataclass
 
 
 class ConfigError(ValueError):
@@ -79,8 +84,8 @@ class Config:
 def _convert(tp: Any, value: Any, path: str) -> Any:
     """Check/convert one YAML value against a dataclass field type, naming ``path`` on error."""
     origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        return from_dict(tp, value, path)
+    if dataclasses.is_dataclass(tp):  # a field type: a dataclass class, never an instance
+        return from_dict(typing.cast("type[DataclassInstance]", tp), value, path)
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
         if value is None:
@@ -120,7 +125,7 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
     raise TypeError(f"{path}: unsupported field type {tp!r}")
 
 
-def from_dict(cls, data: Any, path: str = ""):
+def from_dict(cls: type[C], data: Any, path: str = "") -> C:
     """Build the config dataclass ``cls`` from a nested mapping, refusing unknown keys, wrong
     types and invalid values with a :class:`ConfigError` that names the dotted key path."""
     where = path or "<root>"
@@ -140,7 +145,7 @@ def from_dict(cls, data: Any, path: str = ""):
 def to_dict(obj) -> dict:
     """Plain nested dict of a config dataclass (tuples as lists), for YAML/JSON output."""
 
-    def plain(v):
+    def plain(v: Any) -> Any:
         if isinstance(v, dict):
             return {k: plain(x) for k, x in v.items()}
         return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
@@ -166,14 +171,18 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
-def load_config(cls, source: str | Path | Mapping | None = None, overrides: list[str] | tuple[str, ...] = ()):
+def load_config(
+    cls: type[C], source: str | Path | Mapping | C | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> C:
     """The config ``cls`` from a YAML file, a nested mapping or ``None`` (the defaults), with
     ``key.path=value`` ``overrides`` applied; an instance of ``cls`` is returned as it is."""
     if isinstance(source, cls) and not overrides:
         return source
     if isinstance(source, cls):
         source = to_dict(source)
-    data = load_yaml(source) if isinstance(source, (str, Path)) else copy.deepcopy(dict(source or {}))
+    # an instance of cls is a dict by here
+    mapping = typing.cast("Mapping | None", source)
+    data = load_yaml(source) if isinstance(source, (str, Path)) else copy.deepcopy(dict(mapping or {}))
     return from_dict(cls, apply_overrides(data, list(overrides)))
 
 
