@@ -351,7 +351,8 @@ def _abstract_params(where: Path, layout: dict) -> Params:
             _fail(where, f"layout.json lacks the leaf {path}")
         return jax.ShapeDtypeStruct(tuple(leaves[path]["shape"]), np.dtype(leaves[path]["dtype"]), sharding=device)
 
-    scaler = Scaler(**{f.name: spec(f".scaler.{f.name}") for f in dataclasses.fields(Scaler)})
+    # an abstract pytree: ShapeDtypeStruct leaves stand where the annotations say Array
+    scaler = Scaler(**{f.name: spec(f".scaler.{f.name}") for f in dataclasses.fields(Scaler)})  # pyright: ignore[reportArgumentType]
     arrays = {
         f.name: spec(f".{f.name}")
         for f in dataclasses.fields(Params)

@@ -15,6 +15,7 @@ J. C. Bezdek, "Pattern Recognition with Fuzzy Objective Function Algorithms", Pl
 from __future__ import annotations
 
 import jax
+import jax.core  # Tracer below; jax imports it too, but hides the name from type checkers
 import jax.numpy as jnp
 import numpy as np
 from jax import lax

@@ -261,6 +261,7 @@ class FitConfig(Config):
 def check_size(value, path: str, allow_none: bool = False) -> None:
     """A sweep's batch size (or prediction chunk): ``"auto"`` (from the memory model,
     :mod:`fuzzyjax.memory`) or an integer >= 1 (``None`` too where ``allow_none``)."""
-    ok = value == "auto" or (isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= 1)
+    # typeshed's numbers.Real declares only < and <= (every Integral compares with >= at run time)
+    ok = value == "auto" or (isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= 1)  # pyright: ignore[reportOperatorIssue]
     none = ", None" if allow_none else ""
     check(ok or (allow_none and value is None), path, f"must be 'auto'{none} or an integer >= 1, got {value!r}")

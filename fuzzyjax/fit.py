@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import warnings
-from typing import NamedTuple
+from typing import Any, Literal, NamedTuple, overload
 
 import jax
 import jax.numpy as jnp
@@ -204,7 +204,9 @@ def initial_model(
         iters=lc.irls_iters,
     )
     ls_params = dataclasses.replace(params, theta=theta)
-    info = dict(effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params)
+    info: dict[str, Any] = dict(
+        effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params
+    )
     batch = Batch(z, u, y, train_w, val_w, penalty=pen)
     if stop_rows is not None:
         batch = batch._replace(
@@ -247,7 +249,7 @@ def fit_rules(
     return state.best_params, FitInfo(train_state=state, **info)
 
 
-def stage_keys(key) -> tuple[jax.Array, jax.Array]:
+def stage_keys(key) -> jax.Array:
     """``(k_struct, k_fit)`` of a fit's ``key``: the initial centres' key and :func:`fit_rules`'
     key. Every fit derives its keys this way (:func:`fit`, :func:`start_fit`, :func:`fit_point`),
     so a seed gives the same model through the API, the CLI and a sweep."""
@@ -259,6 +261,7 @@ def fit_point(z, y, u, weights, val_weights, key, config: FitConfig, stop_rows: 
     Same arguments as :func:`fit_rules`, with ``key`` in place of the centres; returns its
     ``(params, info)``."""
     k_struct, k_fit = stage_keys(key)
+    assert config.clustering.n_rules is not None, "a sweep point has a fixed clustering.n_rules"
     centres0 = sample_centres(z, weights + val_weights, config.clustering.n_rules, k_struct)
     return fit_rules(z, y, u, weights, val_weights, centres0, k_fit, config, stop_rows)
 
@@ -316,6 +319,33 @@ def check_data(z, y, u=None, weights=None, val_weights=None, dtype=None):
     return z, y, u, ws[0], ws[1]
 
 
+@overload
+def fit(
+    z,
+    y,
+    u=None,
+    *,
+    config: FitConfig | None = None,
+    weights=None,
+    val_weights=None,
+    groups=None,
+    key=0,
+    return_info: Literal[False] = False,
+) -> Params: ...
+@overload
+def fit(
+    z,
+    y,
+    u=None,
+    *,
+    config: FitConfig | None = None,
+    weights=None,
+    val_weights=None,
+    groups=None,
+    key=0,
+    return_info: Literal[True],
+) -> tuple[Params, FitInfo]: ...
+@overload
 def fit(
     z,
     y,
@@ -327,7 +357,19 @@ def fit(
     groups=None,
     key=0,
     return_info: bool = False,
-):
+) -> Params | tuple[Params, FitInfo]: ...
+def fit(
+    z,
+    y,
+    u=None,
+    *,
+    config: FitConfig | None = None,
+    weights=None,
+    val_weights=None,
+    groups=None,
+    key=0,
+    return_info: bool = False,
+) -> Params | tuple[Params, FitInfo]:
     """Fit an IT2 polynomial fuzzy model: clustering, robust LS initialisation, training.
 
     ``z: (N, d)`` premises, ``y: (N,)`` or ``(N, m)`` targets, ``u: (N, q)`` signal vector

@@ -164,7 +164,7 @@ def huber_weights(r: jax.Array, scale: jax.Array, delta: float) -> jax.Array:
     return jnp.where(a <= delta, 1.0, delta / jnp.maximum(a, delta))
 
 
-def robust_lstsq(X, y, w, *, ridge=1e-6, huber_delta: float | None = 1.345, iters: int = 3):
+def robust_lstsq(X, y, w, *, ridge: float | jax.Array = 1e-6, huber_delta: float | None = 1.345, iters: int = 3):
     """Huber-robust ridge regression by IRLS, one output.
 
     ``X: (N, K)``, ``y: (N,)``, ``w: (N,)``, ``ridge`` scalar or ``(K,)``. ``huber_delta=None``
@@ -192,7 +192,7 @@ def robust_lstsq_multi(X, Y, w, **kw):
     return jax.vmap(lambda y: robust_lstsq(X, y, w, **kw), in_axes=1)(Y)
 
 
-def fit_rule_coefficients(features, y, firing, weights, *, mode: str = "local", ridge=1e-6, **kw):
+def fit_rule_coefficients(features, y, firing, weights, *, mode: str = "local", ridge: float | jax.Array = 1e-6, **kw):
     """Consequent coefficients of every rule.
 
     ``features: (N, K)`` regressors ``poly(z) ⊗ u``; ``y: (N, m)``; ``firing: (N, R)``

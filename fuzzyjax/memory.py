@@ -100,7 +100,8 @@ def predict_sample_bytes(
     return itemsize * (firing + consequent + rm + n_outputs)
 
 
-def free_bytes(device: jax.Device, sharing: int = 1) -> int:
+# jax.Device is the compiled xla_client's class, which pyright cannot resolve
+def free_bytes(device: jax.Device, sharing: int = 1) -> int:  # pyright: ignore[reportInvalidTypeForm]
     """Bytes a sweep may plan with on ``device``.
 
     A GPU (or any device with ``memory_stats``): :data:`GPU_FRACTION` of ``bytes_limit -

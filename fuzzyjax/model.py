@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.core  # Tracer below; jax imports it too, but hides the name from type checkers
 import jax.numpy as jnp
 
 from fuzzyjax import membership

@@ -126,6 +126,7 @@ def _structure_config(config: FitConfig, s: dict, epochs: int) -> FitConfig:
 
 def candidate_epochs(config: FitConfig) -> tuple[int, ...]:
     """The training lengths a selection scores: ``select.epochs`` capped at ``finetune.epochs``."""
+    assert config.select is not None, "a selection needs config.select"
     return tuple(sorted({min(e, config.finetune.epochs) for e in config.select.epochs}))
 
 
@@ -158,6 +159,7 @@ def cross_validate(z, y, u, weights, codes, config: FitConfig, key) -> Selection
     returns them), ``codes: (N,)`` group codes (:func:`group_codes`). Returns the
     :class:`Selection`; :func:`fuzzyjax.fit` refits the winner on all training groups."""
     sel = config.select
+    assert sel is not None, "a selection needs config.select"
     tic = time.perf_counter()
     w = np.asarray(weights)
     k_folds, k_struct, k_fit = jax.random.split(key, 3)

@@ -65,7 +65,8 @@ def paired_difference(a, b, confidence: float = 0.95) -> dict:
         if nonzero.size:
             ties = np.unique(np.abs(nonzero)).size < nonzero.size
             method = "exact" if nonzero.size <= EXACT_MAX_N and not ties else "auto"
-            p = float(stats.wilcoxon(nonzero, alternative="two-sided", method=method).pvalue)
+            # scipy builds WilcoxonResult at run time: its type shows no pvalue
+            p = float(stats.wilcoxon(nonzero, alternative="two-sided", method=method).pvalue)  # pyright: ignore[reportAttributeAccessIssue]
     return {
         "n": int(n),
         "mean_a": float(a.mean()),

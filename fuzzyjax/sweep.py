@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +35,7 @@ from fuzzyjax.train import stopping_weights
 logger = logging.getLogger(__name__)
 
 POINTS = "points"  # the mesh axis the sweep points are split over
+_Size = int | Literal["auto"] | None  # a batch or chunk size: "auto" from fuzzyjax.memory, None: see _plan
 
 
 def point_mesh(devices: int | None = None) -> Mesh | None:
@@ -231,7 +233,7 @@ def _plan(
 
 
 def fit_many(
-    config: FitConfig, z, y, u, weights, val_weights, keys, batch_size="auto", devices: int | None = None
+    config: FitConfig, z, y, u, weights, val_weights, keys, batch_size: _Size = "auto", devices: int | None = None
 ) -> Params:
     """Fit ``config`` once per row of ``weights, val_weights: (P, N)`` (training and early-stopping
     samples; an all-zero validation row falls back to a random sample split) with ``keys: (P,)``;
@@ -258,7 +260,13 @@ def fit_many(
 
 
 def predict_many(
-    config: FitConfig, params: Params, z, u, batch_size="auto", devices: int | None = None, chunk_size="auto"
+    config: FitConfig,
+    params: Params,
+    z,
+    u,
+    batch_size: _Size = "auto",
+    devices: int | None = None,
+    chunk_size: _Size = "auto",
 ) -> jax.Array:
     """Predictions ``(P, N, m)`` of stacked ``params`` (from :func:`fit_many`) on ``z: (N, d)``,
     ``u: (N, q)``, split over ``devices`` as :func:`fit_many`. Each point's samples are
@@ -305,9 +313,9 @@ def evaluate(
     keys,
     levels,
     val_masks=None,
-    batch_size="auto",
+    batch_size: _Size = "auto",
     devices: int | None = None,
-    chunk_size="auto",
+    chunk_size: _Size = "auto",
 ) -> dict:
     """Fit and score ``config`` at every sweep point.
 

@@ -22,7 +22,7 @@ uninterrupted run bit for bit.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import equinox as eqx
 import jax
@@ -89,7 +89,8 @@ def _group_labels(params: Params, cfg: FinetuneConfig) -> Params:
     return dataclasses.replace(
         params,
         **{f: "frozen" if g in frozen else "train" for f, g in _GROUPS.items()},
-        scaler=Scaler(*(["frozen"] * 4)),
+        # optax's labels: a Params-shaped pytree with group names as leaves
+        scaler=Scaler(*(["frozen"] * 4)),  # pyright: ignore[reportArgumentType]
     )
 
 
@@ -178,7 +179,8 @@ def _lm_problem(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConf
 
 
 def _lm_init(fn, premise, args):
-    return _LM.init(fn, premise, args, {}, *jax.eval_shape(fn, premise, args), frozenset())
+    # eval_shape gives the (f_struct, aux_struct) pair of fn's output
+    return _LM.init(fn, premise, args, {}, *jax.eval_shape(fn, premise, args), frozenset())  # pyright: ignore[reportCallIssue]
 
 
 def _lm_step(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):
@@ -208,7 +210,8 @@ def init_state(
     opt_state = (
         eqx.filter(_lm_init(*_lm_problem(params, batch, cfg, ls)), eqx.is_array)
         if cfg.method == "lm"
-        else make_optimizer(cfg, params).init(params)
+        # optax's Params type leaves out registered dataclasses (see _hybrid_step)
+        else make_optimizer(cfg, params).init(params)  # pyright: ignore[reportArgumentType]
     )
     start_val = _val_loss(params, batch, cfg)
     return TrainState(
@@ -264,8 +267,9 @@ def _hybrid_step(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: Lstsq
     # state.params.theta is theta*(state.params): solved at the end of the step before
     opt = make_optimizer(cfg, state.params)
     value, g = jax.value_and_grad(projected_objective)(state.params, batch, cfg, ls)
-    updates, opt_state = opt.update(g, state.opt_state, state.params)
-    params = optax.apply_updates(state.params, updates)
+    # optax types params as nests of arrays, dicts and sequences; a registered dataclass is a pytree too
+    updates, opt_state = opt.update(g, state.opt_state, state.params)  # pyright: ignore[reportArgumentType]
+    params = cast(Params, optax.apply_updates(state.params, updates))  # pyright: ignore[reportArgumentType]
     return dataclasses.replace(params, theta=solve_consequents(params, batch, ls)), opt_state, value
 
 
@@ -283,7 +287,7 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig
                 params, batch.z[idx], batch.u[idx], batch.y[idx], jnp.ones(idx.shape, batch.y.dtype), batch.penalty, cfg
             )
         updates, opt_state = opt.update(g, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), value
+        return (cast(Params, optax.apply_updates(params, updates)), opt_state), value
 
     n = batch.z.shape[0]
     if cfg.method == "hybrid":

@@ -99,7 +99,8 @@ def _lane_blocks(a):
 
 
 def _km_whole(lo, hi, y, eps):
-    return _km_loop(*map(_lane_blocks, (lo, hi, y)), y.shape[1], eps)
+    # pyright cannot count the arrays a map unpacks into: three here
+    return _km_loop(*map(_lane_blocks, (lo, hi, y)), y.shape[1], eps)  # pyright: ignore[reportCallIssue]
 
 
 def _km_chunked(lo, hi, y, eps):
@@ -111,7 +112,8 @@ def _km_chunked(lo, hi, y, eps):
         # same values): slicing the inputs in place, where padding the sample axis copied them
         # all (+30 ns per sample at 16 rules, +110 ns at 64, 10^6 samples on CPU)
         start = jnp.minimum(i * chunk, n - chunk)
-        ends = _km_whole(*(jax.lax.dynamic_slice_in_dim(a, start, chunk) for a in (lo, hi, y)), eps)
+        # the generator gives lo, hi, y (as in _km_whole)
+        ends = _km_whole(*(jax.lax.dynamic_slice_in_dim(a, start, chunk) for a in (lo, hi, y)), eps)  # pyright: ignore[reportCallIssue]
         return tuple(jax.lax.dynamic_update_slice_in_dim(o, t, start, 0) for o, t in zip(out, ends))
 
     empty = jnp.zeros(n, y.dtype)

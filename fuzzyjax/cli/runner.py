@@ -238,8 +238,9 @@ def _loss_history(run_dir: Path, cfg: TrainConfig, params: Params) -> np.ndarray
     # the template gives only structure, shapes and dtypes: any data and key will do
     dummy = Batch(
         *(jnp.zeros((1, k), params.centres.dtype) for k in (params.n_premise, params.n_signal, params.n_outputs)),
-        jnp.ones(1),
-        jnp.zeros(1),
+        # pyright cannot count the arrays of the generator above: z, u, y
+        jnp.ones(1),  # pyright: ignore[reportCallIssue]
+        jnp.zeros(1),  # pyright: ignore[reportCallIssue]
         penalty=jnp.zeros(params.theta.shape[-1], params.centres.dtype),
     )
     like = init_state(params, dummy, jax.random.key(0), cfg.fit.finetune, cfg.fit.lstsq)

@@ -217,7 +217,7 @@ def _trial_tab(trial: TrialRecord) -> rrb.Container:
 
 def _blueprint(trials: Sequence[TrialRecord], with_loss: bool, n_tabs: int) -> rrb.Blueprint:
     """One tab per trial (the first ``n_tabs``; all trials stay in the entity tree) and the loss."""
-    tabs = [_trial_tab(trial) for trial in trials[:n_tabs]]
+    tabs: list[rrb.Container | rrb.View] = [_trial_tab(trial) for trial in trials[:n_tabs]]
     if with_loss:
         # a time-series view plots against the selected timeline: the loss lives on "epoch"
         tabs.append(rrb.TimeSeriesView(origin="training/loss", name="training loss (timeline: epoch)"))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from typing import Literal
 
 import jax
 import numpy as np
@@ -94,7 +95,7 @@ def evaluate_selected(
     keys,
     levels,
     sel: ForceSelectConfig,
-    batch_size="auto",
+    batch_size: int | Literal["auto"] | None = "auto",
     devices=None,
 ) -> tuple[dict, list[dict]]:
     """:func:`fuzzyjax.sweep.evaluate`'s scores with each point's settings chosen by grouped CV

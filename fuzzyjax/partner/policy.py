@@ -28,7 +28,7 @@ the predicted opening crosses the midpoint (a binary gripper decision from ``h_g
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -185,17 +185,18 @@ def demonstrations(config: PartnerConfig, scene: Scene, runner) -> tuple[Record,
 def observations(record: Record, episodes: Episode) -> Obs:
     """Per-step observations ``(E, T, ...)`` rebuilt from records (block velocity not kept)."""
     n, t = record.theta_left.shape
+    # an Obs of NumPy leaves: its fields are annotated with the traced (jax.Array) kind
     return Obs(
-        t=np.zeros((n, t), np.float32),
+        t=np.zeros((n, t), np.float32),  # pyright: ignore[reportArgumentType]
         p_left=record.p_left,
         p_right=record.p_right,
         theta_left=record.theta_left,
         theta_right=record.theta_right,
         block=record.block,
-        block_vel=np.zeros_like(record.block),
+        block_vel=np.zeros_like(record.block),  # pyright: ignore[reportArgumentType]
         held_left=record.held_left,
         held_right=record.held_right,
-        peg_target=np.broadcast_to(episodes.peg_target[:, None], (n, t, 2)),
+        peg_target=np.broadcast_to(episodes.peg_target[:, None], (n, t, 2)),  # pyright: ignore[reportArgumentType]
     )
 
 
@@ -218,7 +219,7 @@ def demo_dataset(record: Record, episodes: Episode, scene: Scene, smooth_s: floa
     obs = observations(record, episodes)
     x = np.asarray(jax.vmap(jax.vmap(lambda o: features(o, scene)))(jax.tree.map(jnp.asarray, obs)))
     dt = scene.config.control_dt
-    pos = record.command_right[..., :3]
+    pos = cast(np.ndarray, record.command_right[..., :3])  # a NumPy Record (demonstrations)
     start = np.broadcast_to(np.asarray(scene.home_right), (pos.shape[0], 1, 3))
     v = moving_average((pos - np.concatenate([start, pos[:, :-1]], axis=1)) / dt, round(smooth_s / dt))
     last_phase = record.phase_right.max(axis=1, keepdims=True)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import Any
 
 import jax
 import numpy as np
@@ -110,7 +111,7 @@ def run_partner(config: PartnerConfig) -> dict:
     episodes, left, right, keys = draw_setup(config, config.operators.c, key, config.episodes)
     alone = run_episodes(scripted, episodes, left, right, keys, config.chunk_size, label="operator C alone")
     target = np.asarray(episodes.peg_target)
-    results = {"demonstrations": demo_stats, "alone": outcome_stats(alone, target, scene)}
+    results: dict[str, Any] = {"demonstrations": demo_stats, "alone": outcome_stats(alone, target, scene)}
     t_l, path_l = engaged(alone, "left")
     t_r, path_r = engaged(alone, "right")
     results["alone"].update(engaged_s=(t_l + t_r) * config.scene.control_dt, path_m=path_l + path_r)

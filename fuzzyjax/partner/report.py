@@ -143,7 +143,7 @@ def write_partner(out_dir: Path, run: dict, config: PartnerConfig) -> dict:
     """Write ``summary.json``, the plots and ``episodes.rrd`` under ``out_dir``; their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results, records = run["results"], run["records"]
-    files = {"summary": write_summary(out_dir / "summary.json", results, config)}
+    files: dict[str, Path | list[Path]] = {"summary": write_summary(out_dir / "summary.json", results, config)}
     files["plots"] = plot_figure4(out_dir, results, records, config)
     if config.record_episodes:
         files["recording"] = write_recording(

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -164,8 +164,9 @@ def _branch(phase: Phase, state: HandState, obs: Obs, style: Style, dt: float):
     ``(p (3,), v (3,), θ, done, timer)``."""
     moving = state.t_phase - state.pause
     p = state.command[:3]
+    # phase.kind tells which of Phase.arg's types a phase holds
     if phase.kind == MOVE:
-        delta = phase.arg(obs, state.p0) + state.aim - p
+        delta = cast(Callable, phase.arg)(obs, state.p0) + state.aim - p
         dist = jnp.linalg.norm(delta)
         ramp = jnp.tanh(dist / SLOW_RADIUS)
         heading = _turn(delta / jnp.maximum(dist, 1e-9), style.curvature * (jnp.pi / 2) * ramp)
@@ -175,9 +176,9 @@ def _branch(phase: Phase, state: HandState, obs: Obs, style: Style, dt: float):
     still = jnp.zeros(3)
     if phase.kind == GRIP:
         s = min_jerk(jnp.clip(moving / style.grip_time, 0.0, 1.0))
-        theta = state.theta0 + (phase.arg - state.theta0) * s
+        theta = state.theta0 + (cast(float, phase.arg) - state.theta0) * s
         return p, still, theta, moving >= style.grip_time, state.timer
-    timer = jnp.where(phase.arg(obs), state.timer + dt, 0.0)
+    timer = jnp.where(cast(Callable, phase.arg)(obs), state.timer + dt, 0.0)
     return p, still, state.theta0, timer >= style.reaction, timer
 
 

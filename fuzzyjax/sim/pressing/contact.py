@@ -58,9 +58,10 @@ class Calibration(NamedTuple):
     penetration velocity.  ``F = S·pen·spring(pen) + B·ṗen·damper(pen)``.
     """
 
-    pen: np.ndarray
-    spring: np.ndarray
-    damper: np.ndarray
+    # NumPy from calibrate; JAX arrays inside the jitted rollout
+    pen: np.ndarray | jax.Array
+    spring: np.ndarray | jax.Array
+    damper: np.ndarray | jax.Array
 
 
 class Material(NamedTuple):

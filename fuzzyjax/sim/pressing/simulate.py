@@ -27,7 +27,7 @@ import io
 import json
 from collections.abc import Callable
 from contextlib import redirect_stdout
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -302,13 +302,14 @@ def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = 
             "calibration": {"solimp": [IMP_D0, IMP_DW, IMP_WIDTH_FACTOR * config.max_depth, 0.5, 2.0]},
         }
     )
+    # run_batched returns the Rollout's leaves as NumPy arrays
     return Trials(
-        x=out.x,
-        v=out.v,
+        x=cast(np.ndarray, out.x),
+        v=cast(np.ndarray, out.v),
         force=force,
         depth_level=np.asarray(traj.level, np.int32),
         dt=config.physics.sample_dt,
-        contact_force=out.contact,
+        contact_force=cast(np.ndarray, out.contact),
         material=materials,
         metadata=metadata,
     )
