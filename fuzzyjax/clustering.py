@@ -9,6 +9,7 @@ in jit-, vmap- and grad-friendly JAX, and :func:`cluster_spreads` gives the rule
 from __future__ import annotations
 
 import jax
+import jax.core  # Tracer below; jax imports it too, but hides the name from type checkers
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
