@@ -34,6 +34,7 @@ logging.getLogger("fuzzyjax").addHandler(logging.NullHandler())
 
 if TYPE_CHECKING:  # served by __getattr__ below; imported here only so type checkers see them
     from fuzzyjax.checkpoint import load_model, save_model
+    from fuzzyjax.force.recording import trial_record, write_recording
     from fuzzyjax.sim import PressingConfig, Trials, simulate
 
 # loaded when first used: fitting needs neither MuJoCo nor orbax
