@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import warnings
-from typing import Any, Literal, NamedTuple, overload
+from typing import Any, Literal, NamedTuple, TypedDict, Unpack, overload
 
 import jax
 import jax.numpy as jnp
@@ -141,18 +141,7 @@ def fit_weights(weights, val_weights, key, config: FitConfig) -> tuple[jax.Array
     return split_validation(weights, val_weights, jax.random.split(key)[0], config.finetune)
 
 
-def initial_model(
-    z,
-    y,
-    u,
-    weights,
-    val_weights,
-    centres0,
-    key,
-    config: FitConfig,
-    stop_rows: int | None = None,
-    penalty: Penalty | None = None,
-):
+def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfig, stop_rows=None, penalty=None):
     """The LS-initialised model and its training data, the stages of :func:`fit_rules` before
     fine-tuning (same arguments). Returns ``(ls_params, batch, train_key, info)``: the model
     after clustering and the LS of the consequents, the :class:`fuzzyjax.train.Batch` that
@@ -193,16 +182,7 @@ def initial_model(
     firing = jax.vmap(normalized_firing_one, in_axes=(None, 0))(params, z)
     u_std = u / scaler.u_scale
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, mc.degree)
-    theta = lstsq.fit_rule_coefficients(
-        feats,
-        y / scaler.y_scale,
-        firing,
-        train_w,
-        mode=lc.mode,
-        ridge=pen,
-        huber_delta=lc.huber_delta,
-        iters=lc.irls_iters,
-    )
+    theta = lstsq.fit_consequents(feats, y / scaler.y_scale, firing, train_w, pen, lc)
     ls_params = dataclasses.replace(params, theta=theta)
     info: dict[str, Any] = dict(
         effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params
@@ -268,6 +248,9 @@ def fit_point(z, y, u, weights, val_weights, key, config: FitConfig, stop_rows: 
     return fit_rules(z, y, u, weights, val_weights, centres0, k_fit, config, stop_rows)
 
 
+_initial_model = jax.jit(initial_model, static_argnames=("config", "stop_rows"))
+
+
 def start_fit(z, y, u, weights, val_weights, key, config: FitConfig):
     """:func:`fit`'s stages before fine-tuning: ``(ls_params, batch, train_key, info)`` of
     :func:`initial_model`, for a caller that fine-tunes in pieces (the CLI runner's
@@ -275,7 +258,7 @@ def start_fit(z, y, u, weights, val_weights, key, config: FitConfig):
     model for the same ``key``."""
     k_struct, k_fit = stage_keys(key)
     centres0 = initial_centres(z, weights + val_weights, config, k_struct)
-    return jax.jit(initial_model, static_argnames="config")(z, y, u, weights, val_weights, centres0, k_fit, config)
+    return _initial_model(z, y, u, weights, val_weights, centres0, k_fit, config)
 
 
 def _as_key(key):
@@ -321,45 +304,20 @@ def check_data(z, y, u=None, weights=None, val_weights=None, dtype=None):
     return z, y, u, ws[0], ws[1]
 
 
+class _FitOptions(TypedDict, total=False):
+    config: FitConfig | None
+    weights: Any
+    val_weights: Any
+    groups: Any
+    key: Any
+
+
 @overload
-def fit(
-    z,
-    y,
-    u=None,
-    *,
-    config: FitConfig | None = None,
-    weights=None,
-    val_weights=None,
-    groups=None,
-    key=0,
-    return_info: Literal[False] = False,
-) -> Params: ...
+def fit(z, y, u=None, *, return_info: Literal[False] = False, **options: Unpack[_FitOptions]) -> Params: ...
 @overload
-def fit(
-    z,
-    y,
-    u=None,
-    *,
-    config: FitConfig | None = None,
-    weights=None,
-    val_weights=None,
-    groups=None,
-    key=0,
-    return_info: Literal[True],
-) -> tuple[Params, FitInfo]: ...
+def fit(z, y, u=None, *, return_info: Literal[True], **options: Unpack[_FitOptions]) -> tuple[Params, FitInfo]: ...
 @overload
-def fit(
-    z,
-    y,
-    u=None,
-    *,
-    config: FitConfig | None = None,
-    weights=None,
-    val_weights=None,
-    groups=None,
-    key=0,
-    return_info: bool = False,
-) -> Params | tuple[Params, FitInfo]: ...
+def fit(z, y, u=None, *, return_info: bool, **options: Unpack[_FitOptions]) -> Params | tuple[Params, FitInfo]: ...
 def fit(
     z,
     y,

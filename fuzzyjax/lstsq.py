@@ -206,3 +206,11 @@ def fit_rule_coefficients(features, y, firing, weights, *, mode: str = "local", 
 def effective_samples(firing: jax.Array, weights: jax.Array) -> jax.Array:
     """Firing-weighted sample count per rule, ``(R,)``: ``sum_i w_i f_il``."""
     return weights @ firing
+
+
+def fit_consequents(features, y, firing, weights, ridge, ls) -> jax.Array:
+    """:func:`fit_rule_coefficients` with the mode and robust IRLS of ``ls``, a
+    :class:`fuzzyjax.LstsqConfig` (``mode``, ``huber_delta``, ``irls_iters``); same shapes."""
+    return fit_rule_coefficients(
+        features, y, firing, weights, mode=ls.mode, ridge=ridge, huber_delta=ls.huber_delta, iters=ls.irls_iters
+    )

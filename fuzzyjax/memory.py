@@ -59,15 +59,7 @@ def fit_point_bytes(
     return itemsize * (ls + per_sample)
 
 
-def predict_sample_bytes(
-    n_rules: int,
-    n_premise: int,
-    n_signal: int,
-    n_outputs: int,
-    degree: int,
-    itemsize: int = 4,
-    membership: str = "gauss_std",
-) -> int:
+def predict_sample_bytes(n_rules, n_premise, n_signal, n_outputs, degree, itemsize=4, membership="gauss_std") -> int:
     """Device bytes of one predicted sample of one point (:func:`fuzzyjax.model.predict_one` under ``vmap``).
 
     ``s (2d + 1 + 2R + C + R m + m)``: the quadratic premise features ``[z², z, 1]``, both log firings

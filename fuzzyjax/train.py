@@ -124,16 +124,7 @@ def solve_consequents(params: Params, batch: Batch, ls: LstsqConfig) -> jax.Arra
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, params.degree)
     firing = jax.vmap(rule_weights_one, in_axes=(None, 0, 0))(params, z_std, u_std)
     firing = firing[..., 0] if firing.shape[-1] == 1 else firing
-    return lstsq.fit_rule_coefficients(
-        feats,
-        batch.y / params.scaler.y_scale,
-        firing,
-        batch.train_w,
-        mode=ls.mode,
-        ridge=batch.penalty,
-        huber_delta=ls.huber_delta,
-        iters=ls.irls_iters,
-    )
+    return lstsq.fit_consequents(feats, batch.y / params.scaler.y_scale, firing, batch.train_w, batch.penalty, ls)
 
 
 def envelope_exact(cfg: FinetuneConfig, ls: LstsqConfig) -> bool:

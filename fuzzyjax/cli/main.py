@@ -1,6 +1,6 @@
 """Command-line interface: ``fuzzyjax <command> ...``; it only wires configs to library calls.
 
-Each subcommand is a ``_add_<name>(subparsers)`` that registers a ``run(args) -> int``.
+Each subcommand is a ``_<name>(args) -> int``, registered by ``_add_<name>(subparsers)``.
 """
 
 from __future__ import annotations
@@ -12,6 +12,10 @@ from pathlib import Path
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    """Simulate the finger-pressing data set (MJX).
+
+    Simulate the finger-pressing trials of CONFIG into an .npz file.
+    """
     from fuzzyjax.schema import load_config
     from fuzzyjax.sim import PressingConfig, simulate
 
@@ -26,17 +30,13 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _add_simulate(subparsers) -> None:
-    p = subparsers.add_parser(
-        "simulate",
-        help="simulate the finger-pressing data set (MJX)",
-        description="Simulate the finger-pressing trials of CONFIG into an .npz file.",
-    )
+    _command(subparsers, _simulate, _simulate_args)
+
+
+def _simulate_args(p) -> None:
     p.add_argument("config", type=Path, help="YAML config, e.g. configs/pressing.yaml")
     p.add_argument("--out", type=Path, required=True, help="output .npz file")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same data)")
-    # also accepted after the subcommand; SUPPRESS keeps a top-level --debug from being reset
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-    p.set_defaults(run=_simulate)
 
 
 def _config_args(p) -> None:
@@ -48,10 +48,29 @@ def _config_args(p) -> None:
         metavar="KEY=VALUE",
         help="override a config entry, e.g. --set sweep.seeds=3 (repeatable)",
     )
+
+
+def _command(subparsers, run, args=_config_args) -> argparse.ArgumentParser:
+    """Register ``run`` as the subcommand named after it, with the arguments ``args`` adds: the
+    first line of its docstring is the command's help, the rest its description."""
+    summary, _, description = (run.__doc__ or "").partition("\n\n")
+    help_line = summary.strip().rstrip(".")
+    p = subparsers.add_parser(
+        run.__name__.lstrip("_"), help=help_line[0].lower() + help_line[1:], description=" ".join(description.split())
+    )
+    args(p)
+    # also accepted after the subcommand; SUPPRESS keeps a top-level --debug from being reset
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    p.set_defaults(run=run)
+    return p
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    """Few-shot sweep: error vs training fraction (paper Fig. 2a).
+
+    Fit every model at every training fraction x seed (one vectorised computation per model) and write
+    points.csv, paired.csv, paired.md, fewshot.png, timing.json.
+    """
     from fuzzyjax.force.config import FewshotConfig
     from fuzzyjax.force.protocols import run_fewshot
     from fuzzyjax.force.report import aggregate
@@ -66,18 +85,15 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _add_sweep(subparsers) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="few-shot sweep: error vs training fraction (paper Fig. 2a)",
-        description="Fit every model at every training fraction x seed (one vectorised "
-        "computation per model) and write points.csv, paired.csv, paired.md, "
-        "fewshot.png, timing.json.",
-    )
-    _config_args(p)
-    p.set_defaults(run=_sweep)
+    _command(subparsers, _sweep)
 
 
 def _compare(args: argparse.Namespace) -> int:
+    """Model comparison at one fraction: SRMSE/SMAE (paper Fig. 2b).
+
+    Compare the models at one training fraction over seeds, with clean and corrupted training forces; write
+    summary.{md,csv,json} and compare.png.
+    """
     from fuzzyjax.force.config import CompareConfig
     from fuzzyjax.force.protocols import run_compare
     from fuzzyjax.schema import load_config
@@ -89,17 +105,17 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _add_compare(subparsers) -> None:
-    p = subparsers.add_parser(
-        "compare",
-        help="model comparison at one fraction: SRMSE/SMAE (paper Fig. 2b)",
-        description="Compare the models at one training fraction over seeds, with clean and "
-        "corrupted training forces; write summary.{md,csv,json} and compare.png.",
-    )
-    _config_args(p)
-    p.set_defaults(run=_compare)
+    _command(subparsers, _compare)
 
 
 def _train(args: argparse.Namespace) -> int:
+    """Train a model from a config, with checkpoints; print test metrics.
+
+    Fit the IT2 polynomial fuzzy model of CONFIG on the training trials (rule structure, robust LS, fine-tuning
+    in pieces of checkpoint.every epochs, each checkpointed), then write the model, config.yaml and metrics.json
+    into the config's output folder and print the test metrics. Ctrl-C keeps the latest checkpoint; --resume
+    continues it and ends with the same parameters as an uninterrupted run.
+    """
     from fuzzyjax.cli import runner
     from fuzzyjax.cli.run_config import TrainConfig
     from fuzzyjax.schema import load_config
@@ -121,28 +137,26 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_train(subparsers) -> None:
-    p = subparsers.add_parser(
-        "train",
-        help="train a model from a config, with checkpoints; print test metrics",
-        description="Fit the IT2 polynomial fuzzy model of CONFIG on the training trials (rule structure, "
-        "robust LS, fine-tuning in pieces of checkpoint.every epochs, each checkpointed), "
-        "then write the model, config.yaml and metrics.json into the config's output folder "
-        "and print the test metrics. Ctrl-C keeps the latest checkpoint; --resume continues "
-        "it and ends with the same parameters as an uninterrupted run.",
-    )
+def _train_args(p) -> None:
     _config_args(p)
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in the output folder")
     p.add_argument("--record", action="store_true", help="also write OUTPUT/recording.rrd (see `fuzzyjax record`)")
-    p.set_defaults(run=_train)
+
+
+def _add_train(subparsers) -> None:
+    _command(subparsers, _train, _train_args)
 
 
 def _run_dir_args(p) -> None:
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="output folder of `fuzzyjax train`")
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    """Recompute the test metrics of a trained run.
+
+    Load the model and config.yaml of RUN_DIR and print the test metrics (SRMSE, SMAE, mean RMSE, NRMSE; overall
+    and per depth level) without retraining.
+    """
     from fuzzyjax.cli import runner
 
     result = runner.evaluate(args.run_dir)
@@ -152,40 +166,40 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _add_evaluate(subparsers) -> None:
-    p = subparsers.add_parser(
-        "evaluate",
-        help="recompute the test metrics of a trained run",
-        description="Load the model and config.yaml of RUN_DIR and print the test metrics (SRMSE, SMAE, "
-        "mean RMSE, NRMSE; overall and per depth level) without retraining.",
-    )
-    _run_dir_args(p)
-    p.set_defaults(run=_evaluate)
+    _command(subparsers, _evaluate, _run_dir_args)
 
 
 def _record(args: argparse.Namespace) -> int:
+    """Write a Rerun recording (.rrd) of a trained run.
+
+    Write a Rerun .rrd of RUN_DIR: per recorded test trial (record.trials of the config) the measured and
+    predicted force, the IT2 interval band, the error, the finger position, the press depth and the rule firing
+    over time, and the training loss curve.
+    """
     from fuzzyjax.cli import runner
 
     print(f"wrote {runner.record(args.run_dir, args.out, spawn=args.spawn)}", file=sys.stderr)
     return 0
 
 
-def _add_record(subparsers) -> None:
-    p = subparsers.add_parser(
-        "record",
-        help="write a Rerun recording (.rrd) of a trained run",
-        description="Write a Rerun .rrd of RUN_DIR: per recorded test trial (record.trials of the config) the "
-        "measured and predicted force, the IT2 interval band, the error, the finger position, "
-        "the press depth and the rule firing over time, and the training loss curve.",
-    )
+def _record_args(p) -> None:
     _run_dir_args(p)
     p.add_argument(
         "--out", type=Path, default=None, metavar="FILE.rrd", help="output file (default RUN_DIR/recording.rrd)"
     )
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the file when one is installed")
-    p.set_defaults(run=_record)
+
+
+def _add_record(subparsers) -> None:
+    _command(subparsers, _record, _record_args)
 
 
 def _partner(args: argparse.Namespace) -> int:
+    """Shared-control peg transfer with a learned Robotic Partner.
+
+    Demonstrations by operators A and B, IT2 PFMBL partner models and baselines, closed loop with operator C;
+    write summary.json, plots and episodes.rrd.
+    """
     import json
 
     from fuzzyjax.partner.config import PartnerConfig
@@ -201,15 +215,7 @@ def _partner(args: argparse.Namespace) -> int:
 
 
 def _add_partner(subparsers) -> None:
-    p = subparsers.add_parser(
-        "partner",
-        help="shared-control peg transfer with a learned Robotic Partner",
-        description="Demonstrations by operators A and B, IT2 PFMBL partner models and "
-        "baselines, closed loop with operator C; write summary.json, plots "
-        "and episodes.rrd.",
-    )
-    _config_args(p)
-    p.set_defaults(run=_partner)
+    _command(subparsers, _partner)
 
 
 def build_parser() -> argparse.ArgumentParser:

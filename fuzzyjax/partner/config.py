@@ -6,49 +6,25 @@ import dataclasses
 
 from fuzzyjax.config import FitConfig
 from fuzzyjax.schema import Config, check
-from fuzzyjax.sim.peg_transfer import (
-    SceneConfig,
-)
+from fuzzyjax.sim.peg_transfer import SceneConfig
 from fuzzyjax.sim.peg_transfer.operators import StyleConfig
 
 PARTNER_MODELS = ("it2pfmbl", "pfmb", "ts")
+_STYLE_FIELDS = ("speed", "curvature", "hesitation_prob", "hesitation_max", "tremor", "reaction", "grip_time", "aim")
+
+
+def _style(*values: float, **others: float) -> StyleConfig:
+    return StyleConfig(**dict(zip(_STYLE_FIELDS, values, strict=True)), **others)
 
 
 @dataclasses.dataclass(frozen=True)
 class OperatorsConfig(Config):
     """Demonstrators A and B (both hands) and the unseen test operator C."""
 
-    a: StyleConfig = StyleConfig(
-        speed=0.04,
-        curvature=0.15,
-        hesitation_prob=0.2,
-        hesitation_max=0.6,
-        tremor=1e-4,
-        reaction=0.5,
-        grip_time=0.5,
-        aim=1e-3,
-    )
-    b: StyleConfig = StyleConfig(
-        speed=0.03,
-        curvature=-0.1,
-        hesitation_prob=0.1,
-        hesitation_max=0.4,
-        tremor=6e-5,
-        reaction=0.7,
-        grip_time=0.7,
-        aim=7e-4,
-    )
-    c: StyleConfig = StyleConfig(
-        speed=0.05,
-        curvature=0.25,
-        hesitation_prob=0.35,
-        hesitation_max=1.0,
-        tremor=1.5e-4,
-        tremor_freq=10.0,
-        reaction=0.35,
-        grip_time=0.4,
-        aim=1.5e-3,
-    )
+    # speed [m/s], curvature, hesitation_prob, hesitation_max [s], tremor [m], reaction [s], grip_time [s], aim [m]
+    a: StyleConfig = _style(0.04, 0.15, 0.2, 0.6, 1e-4, 0.5, 0.5, 1e-3)
+    b: StyleConfig = _style(0.03, -0.1, 0.1, 0.4, 6e-5, 0.7, 0.7, 7e-4)
+    c: StyleConfig = _style(0.05, 0.25, 0.35, 1.0, 1.5e-4, 0.35, 0.4, 1.5e-3, tremor_freq=10.0)
 
 
 @dataclasses.dataclass(frozen=True)

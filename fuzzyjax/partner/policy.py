@@ -243,7 +243,10 @@ def fit_partner(x, v, theta, mask, name: str, config: FitConfig, seed: int) -> P
     return PartnerModels(motion, gripper, jnp.asarray(z.min(axis=0)), jnp.asarray(z.max(axis=0)))
 
 
+_act_episodes = jax.jit(jax.vmap(jax.vmap(act, in_axes=(None, 0)), in_axes=(None, 0)))
+
+
 def replay(models: PartnerModels, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The models on demonstrated observations ``x (E, T, 8)``: ``(v̂ (E, T, 3), θ̂ (E, T))``."""
-    v, theta = jax.jit(jax.vmap(jax.vmap(act, in_axes=(None, 0)), in_axes=(None, 0)))(models, jnp.asarray(x))
+    v, theta = _act_episodes(models, jnp.asarray(x))
     return np.asarray(v), np.asarray(theta)

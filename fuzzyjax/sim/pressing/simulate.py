@@ -29,19 +29,8 @@ import numpy as np
 
 from fuzzyjax.schema import load_config
 from fuzzyjax.sim.batching import run_in_chunks
+from fuzzyjax.sim.pressing import contact
 from fuzzyjax.sim.pressing.config import PressingConfig
-from fuzzyjax.sim.pressing.contact import (
-    IMP_D0,
-    IMP_DW,
-    IMP_WIDTH_FACTOR,
-    Calibration,
-    Material,
-    build_model,
-    calibrate,
-    contact_solref,
-    material_factor,
-    model_ids,
-)
 from fuzzyjax.sim.pressing.trials import Trials
 
 with redirect_stdout(io.StringIO()):
@@ -82,7 +71,7 @@ class Rollout(NamedTuple):
 # --------------------------------------------------------------------------- trials
 
 
-def sample_trials(config: PressingConfig, key: jax.Array) -> tuple[Trajectory, Material]:
+def sample_trials(config: PressingConfig, key: jax.Array) -> tuple[Trajectory, contact.Material]:
     """Per-trial trajectory and material parameters, leaves of shape ``(trials, ...)``.
 
     Trials are ordered by level: ``per_level`` shallow, then medium, then deep.  Each trial
@@ -122,7 +111,7 @@ def sample_trials(config: PressingConfig, key: jax.Array) -> tuple[Trajectory, M
         m = c.material
         s_scale = jnp.exp(m.stiffness_spread * jax.random.normal(k[10], ()))
         d_scale = jnp.exp(m.damping_spread * jax.random.normal(k[11], ()))
-        mat = Material(
+        mat = contact.Material(
             force_ref=m.force_ref * s_scale,
             depth_ref=jnp.float32(m.depth_ref),
             exponent=jnp.float32(m.exponent),
@@ -175,13 +164,13 @@ class Simulator(NamedTuple):
 
     config: PressingConfig
     model: mujoco.MjModel
-    calibration: Calibration
-    rollout: Callable[[Trajectory, Material], Rollout]
-    batched: Callable[[Trajectory, Material], Rollout]
+    calibration: contact.Calibration
+    rollout: Callable[[Trajectory, contact.Material], Rollout]
+    batched: Callable[[Trajectory, contact.Material], Rollout]
 
 
 def make_simulator(config) -> Simulator:
-    """Build the model, calibrate it and define the (jitted, vmapped) rollout.
+    """Build the model, contact.calibrate it and define the (jitted, vmapped) rollout.
 
     Cached per config, so repeated ``simulate`` calls with one config compile once.
     """
@@ -190,10 +179,10 @@ def make_simulator(config) -> Simulator:
 
 @functools.lru_cache(maxsize=8)
 def _make_simulator(config: PressingConfig) -> Simulator:
-    model = build_model(config)
-    calib = calibrate(model, config)
-    calib_j = Calibration(*(jnp.asarray(a, jnp.float32) for a in calib))
-    block, i_force, i_acc = model_ids(model)
+    model = contact.build_model(config)
+    calib = contact.calibrate(model, config)
+    calib_j = contact.Calibration(*(jnp.asarray(a, jnp.float32) for a in calib))
+    block, i_force, i_acc = contact.model_ids(model)
     finger_mass = float(model.body_mass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "finger")])
     mx = mjx.put_model(model)
     dt, decim, n_samples = config.physics.dt, config.decimation, config.n_samples
@@ -201,12 +190,12 @@ def _make_simulator(config: PressingConfig) -> Simulator:
 
     def physics_step(d, t, traj, material):
         x, y, pen = d.qpos[0], d.qpos[1], -d.qpos[2]
-        solref = contact_solref(calib_j, material, material_factor(config, x, y, pen), pen)
+        solref = contact.contact_solref(calib_j, material, contact.material_factor(config, x, y, pen), pen)
         m_t = mx.replace(geom_solref=mx.geom_solref.at[block].set(solref))
         d = d.replace(ctrl=command(traj, t, duration, h0))
         return mjx.step(m_t, d)
 
-    def rollout(traj: Trajectory, material: Material) -> Rollout:
+    def rollout(traj: Trajectory, material: contact.Material) -> Rollout:
         q0 = command(traj, 0.0, duration, h0)  # start at rest on the first command: no kick
         d0 = mjx.make_data(mx).replace(qpos=q0, ctrl=q0)
 
@@ -254,7 +243,7 @@ def sensor_model(config: PressingConfig, ft: jax.Array, key: jax.Array) -> jax.A
     return jax.vmap(one)(jnp.arange(trials), ft)
 
 
-def run_batched(sim: Simulator, traj: Trajectory, material: Material, chunk_size: int | None = None) -> Rollout:
+def run_batched(sim: Simulator, traj: Trajectory, material: contact.Material, chunk_size: int | None = None) -> Rollout:
     """Run all trials through ``sim.batched`` in chunks of equal size (one compilation).
 
     Each chunk is split over the local devices when its size allows; the last one is padded
@@ -287,12 +276,14 @@ def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = 
     traj, material = sample_trials(config, k_trials)
     out = run_batched(sim, traj, material)
     force = np.asarray(sensor_model(config, jnp.asarray(out.ft), k_sensor))
-    materials = {name: np.asarray(getattr(material, name)) for name in Material._fields}
+    materials = {name: np.asarray(getattr(material, name)) for name in contact.Material._fields}
     metadata = json.dumps(
         {
             "config": config.to_dict(),
             "fuzzyjax_version": __version__,
-            "calibration": {"solimp": [IMP_D0, IMP_DW, IMP_WIDTH_FACTOR * config.max_depth, 0.5, 2.0]},
+            "calibration": {
+                "solimp": [contact.IMP_D0, contact.IMP_DW, contact.IMP_WIDTH_FACTOR * config.max_depth, 0.5, 2.0]
+            },
         }
     )
     # run_batched returns the Rollout's leaves as NumPy arrays
