@@ -23,7 +23,7 @@ from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqCo
 from fuzzyjax.fit import FitInfo, fit, fit_rules, initial_centres
 from fuzzyjax.model import Params, predict, predict_interval
 from fuzzyjax.polynomial import dynamics_inputs
-from fuzzyjax.schema import ConfigError, load_config
+from fuzzyjax.schema import ConfigError, FuzzyjaxWarning, load_config
 
 try:
     __version__ = version("fuzzyjax")
@@ -63,6 +63,7 @@ __all__ = [
     "FinetuneConfig",
     "FitConfig",
     "FitInfo",
+    "FuzzyjaxWarning",
     "LstsqConfig",
     "ModelConfig",
     "Params",

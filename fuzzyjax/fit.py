@@ -21,6 +21,7 @@ from fuzzyjax import clustering, lstsq
 from fuzzyjax.config import FinetuneConfig, FitConfig
 from fuzzyjax.model import Params, Scaler, init_params, normalized_firing_one
 from fuzzyjax.polynomial import consequent_features, monomial_exponents, n_monomials
+from fuzzyjax.schema import FuzzyjaxWarning
 from fuzzyjax.train import Batch, TrainState, finetune, stopping_weights
 
 
@@ -420,6 +421,7 @@ def fit(
             f"too few training samples for the consequents: {have:.1f} (firing-weighted) against "
             f"{need} coefficients per output; the ridge term (lstsq.ridge) decides the solution. "
             "Use fewer rules, a lower degree or more data.",
+            FuzzyjaxWarning,
             stacklevel=2,
         )
     return (params, info) if return_info else params

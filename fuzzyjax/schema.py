@@ -1,5 +1,6 @@
 """The one configuration system: a base class for frozen config dataclasses that validate when
-they are built, one error type and a strict loader from nested dicts and YAML files.
+they are built, one error type, one warning category and a strict loader from nested dicts and
+YAML files.
 
 Every config error is a :class:`ConfigError` (a ``ValueError``) whose message starts with the
 dotted key path, e.g. ``"fit.clustering.n_rules: must be null or in 1..256, got 0"``: a config built
@@ -22,6 +23,11 @@ if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
 C = TypeVar("C", bound="DataclassInstance")  # a config dataclass
+
+
+class FuzzyjaxWarning(UserWarning):
+    """The category of every warning fuzzyjax issues, so that callers and tests can filter or
+    escalate the library's own warnings apart from those of its dependencies."""
 
 
 class ConfigError(ValueError):

@@ -190,7 +190,7 @@ def test_warns_when_data_are_too_few_for_the_coefficients():
     cfg = FitConfig(
         clustering=ClusteringConfig(n_rules=3), model=ModelConfig(degree=3), finetune=FinetuneConfig(epochs=0)
     )
-    with pytest.warns(UserWarning, match="too few training samples"):
+    with pytest.warns(fuzzyjax.FuzzyjaxWarning, match="too few training samples"):
         params = fuzzyjax.fit(x, y, config=cfg, key=0)
     assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(params))
 

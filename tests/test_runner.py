@@ -107,7 +107,7 @@ def test_train_seed_gives_the_model_of_fit_with_that_key(data_path, finished):
     cfg = tiny_config(data_path, "unused")
     split = runner.load_split(cfg)
     flat = lambda a: a[split.train].reshape(-1, a.shape[-1])
-    with pytest.warns(UserWarning, match="too few training samples"):  # a tiny run: 3 rules of degree 1
+    with pytest.warns(fuzzyjax.FuzzyjaxWarning, match="too few training samples"):  # a tiny run: 3 rules of degree 1
         params = fuzzyjax.fit(flat(split.z), flat(split.y), flat(split.u), config=cfg.fit, key=cfg.seed)
     for a, b in zip(jax.tree_util.tree_leaves(params), jax.tree_util.tree_leaves(finished.params)):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)

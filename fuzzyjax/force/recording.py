@@ -27,6 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from fuzzyjax.model import Params, normalized_firing_one, predict, predict_interval
+from fuzzyjax.schema import FuzzyjaxWarning
 
 FORCE_SERIES = ("measured", "predicted", "lower", "upper", "error")
 _STYLE = {  # (colour, width) per force series: the band in a light tint of the prediction
@@ -220,7 +221,9 @@ def _blueprint(trials: Sequence[TrialRecord], with_loss: bool, n_tabs: int) -> r
 
 def _open_viewer(path: Path) -> None:
     if importlib.util.find_spec("rerun_cli") is None:
-        warnings.warn(f"the Rerun viewer is not installed; open {path} with `rerun {path}`", stacklevel=3)
+        warnings.warn(
+            f"the Rerun viewer is not installed; open {path} with `rerun {path}`", FuzzyjaxWarning, stacklevel=3
+        )
         return
     subprocess.Popen(
         [sys.executable, "-m", "rerun_cli", str(path)],
