@@ -1,6 +1,7 @@
 """The memory model: its bytes against XLA's own buffer assignment, the
 automatic batch size, chunked predictions equal to unchunked ones, and clear errors."""
 
+import logging
 import sys
 import types
 
@@ -130,18 +131,22 @@ def test_chunked_predictions_and_metrics_equal_unchunked(sweep3):
     )
 
 
-def test_auto_batch_size_equals_one_and_all(sweep3, monkeypatch, capsys):
+def test_auto_batch_size_equals_one_and_all(sweep3, monkeypatch, caplog):
     spec, z, u, y, levels, masks, keys = sweep3
     args = (spec, z, u, y, y, masks, keys, levels)
     one = sweep.evaluate(*args, batch_size=1, devices=1)
     every = sweep.evaluate(*args, batch_size=3, devices=1)
-    auto = sweep.evaluate(*args, devices=1)  # the default: "auto"
-    assert "batch_size auto = 3 of 3 points" in capsys.readouterr().err
+    # the sweep logs its plan through the "fuzzyjax" logger at INFO
+    with caplog.at_level(logging.INFO, logger="fuzzyjax"):
+        auto = sweep.evaluate(*args, devices=1)  # the default: "auto"
+    assert "batch_size auto = 3 of 3 points" in caplog.text
+    caplog.clear()
     # room for two points only: the auto batch evens 3 points out to 2 steps of 2
     point = memory.fit_point_bytes(z.shape[0] * z.shape[1], 2, z.shape[2], u.shape[2], y.shape[2], 1)
     monkeypatch.setattr(memory, "free_bytes", lambda device, sharing=1: 2 * point + 1)
-    two = sweep.evaluate(*args, devices=1)
-    assert "batch_size auto = 2 of 3 points" in capsys.readouterr().err
+    with caplog.at_level(logging.INFO, logger="fuzzyjax"):
+        two = sweep.evaluate(*args, devices=1)
+    assert "batch_size auto = 2 of 3 points" in caplog.text
     for res in (every, auto, two):
         assert_same(one, res)
 
