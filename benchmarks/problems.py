@@ -38,6 +38,7 @@ def _force(u):
     # a nonlinear spring-damper with gravity: M a + c v + c3 v^3 + k x + k3 x^3 + M g per axis
     a, v, x = u[..., :N_AXES], u[..., N_AXES : 2 * N_AXES], u[..., 2 * N_AXES : 3 * N_AXES]
     gravity = np.asarray([0.0, 0.0, 9.81], np.float32)
+    gravity = np.expand_dims(gravity, tuple(range(a.ndim - 1)))  # per axis, the same for every sample
     return 0.5 * (a + gravity) + 2.0 * v + 40.0 * v**3 + 50.0 * x + 5e3 * x**3
 
 

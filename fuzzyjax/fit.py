@@ -77,7 +77,7 @@ def _safe_scale(s, ref):
 def fit_scaler(z, u, y, w) -> Scaler:
     """Weighted standardisation of ``z`` (mean/std) and RMS scaling of ``u`` and ``y``."""
     mean = jnp.sum(w[:, None] * z, 0) / jnp.sum(w)
-    std = _weighted_rms(z - mean, w)
+    std = _weighted_rms(z - mean[None], w)
     u_rms, y_rms = _weighted_rms(u, w), _weighted_rms(y, w)
     return Scaler(
         z_mean=mean,
@@ -92,7 +92,7 @@ def sample_centres(z, weights, n_rules: int, key) -> jax.Array:
     centres ``(n_rules, d)`` in standardised premise units. Jit- and vmap-able (sweeps)."""
     scaler = fit_scaler(z, z[:, :1], z[:, :1], weights)
     idx = jax.random.choice(key, z.shape[0], (n_rules,), replace=False, p=weights / jnp.sum(weights))
-    return ((z - scaler.z_mean) / scaler.z_scale)[idx]
+    return ((z - scaler.z_mean[None]) / scaler.z_scale[None])[idx]
 
 
 def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
@@ -108,7 +108,7 @@ def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
     if c.n_rules is not None:
         return sample_centres(z, w, c.n_rules, key)
     scaler = fit_scaler(z, z[:, :1], z[:, :1], w)
-    z_std = np.asarray((z - scaler.z_mean) / scaler.z_scale)
+    z_std = np.asarray((z - scaler.z_mean[None]) / scaler.z_scale[None])
     seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
     return jnp.asarray(
         clustering.subtractive(
@@ -162,7 +162,7 @@ def initial_model(
     k_train = jax.random.split(key)[1]
     all_w = weights + val_weights
     scaler = fit_scaler(z, u, y, all_w)
-    z_std = (z - scaler.z_mean) / scaler.z_scale
+    z_std = (z - scaler.z_mean[None]) / scaler.z_scale[None]
 
     centres, memb = clustering.fuzzy_cmeans(
         z_std, centres0.shape[0], c.fcm_m, tol=c.fcm_tol, max_iter=c.fcm_max_iter, init=centres0, weights=all_w
@@ -192,11 +192,11 @@ def initial_model(
         b_per_output=mc.b_per_output,
     )
     firing = jax.vmap(normalized_firing_one, in_axes=(None, 0))(params, z)
-    u_std = u / scaler.u_scale
+    u_std = u / scaler.u_scale[None]
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, mc.degree)
     theta = lstsq.fit_rule_coefficients(
         feats,
-        y / scaler.y_scale,
+        y / scaler.y_scale[None],
         firing,
         train_w,
         mode=lc.mode,

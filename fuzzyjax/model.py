@@ -110,7 +110,7 @@ def _quadratic_coefficients(params: Params, sigma: jax.Array, unc: jax.Array) ->
     """
     a_lo, a_hi = membership.interval_precisions(params.membership, sigma, unc)  # (R, d) each
     a = a_lo[None] if params.membership == "gauss" else jnp.stack([a_lo, a_hi])  # (B, R, d)
-    c = params.centres
+    c = params.centres[None]  # (1, R, d): the same centres for every bound
     coef = jnp.concatenate([a, -2.0 * c * a, jnp.sum(c * c * a, -1, keepdims=True)], -1)  # (B, R, 2d+1)
     return coef.reshape(-1, coef.shape[-1]).T
 
@@ -120,10 +120,16 @@ def b_lower(params: Params) -> jax.Array:
     return jax.nn.sigmoid(params.raw_b)
 
 
+def _lead(a: jax.Array, like: jax.Array) -> jax.Array:
+    """``a`` with leading axes of size 1 up to the rank of ``like``: a per-feature vector spelt
+    out against a sample array of any batch shape."""
+    return jnp.expand_dims(a, tuple(range(like.ndim - a.ndim)))
+
+
 def standardise(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Map raw ``z: (..., d)``, ``u: (..., q)`` to standardised units."""
     s = params.scaler
-    return (z - s.z_mean) / s.z_scale, u / s.u_scale
+    return (z - _lead(s.z_mean, z)) / _lead(s.z_scale, z), u / _lead(s.u_scale, u)
 
 
 def rule_outputs(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Array:
@@ -233,7 +239,7 @@ def interval_batch(params: Params, z: jax.Array, u: jax.Array) -> tuple[jax.Arra
     w_lo, w_hi, y = jax.vmap(_km_inputs_one, in_axes=(None, 0, 0))(params, z, u)
     y_l, y_r = karnik_mendel(w_lo[:, None], w_hi[:, None], y)
     # a negative output scale cannot occur (scales are positive), so the order is kept
-    return y_l * params.scaler.y_scale, y_r * params.scaler.y_scale
+    return y_l * params.scaler.y_scale[None], y_r * params.scaler.y_scale[None]
 
 
 _predict = jax.jit(predict_batch)

@@ -275,7 +275,7 @@ def _scores(pred, y_test, test, level_masks):
     (``level_masks: (L, trials)``); ``pred: (P, trials * T, m)``, ``test: (P, trials)``."""
     pred = pred.reshape(pred.shape[0], *y_test.shape[:2], -1)
     summary = jax.vmap(metrics.summary, in_axes=(0, None, 0))
-    return summary(pred, y_test, test), [summary(pred, y_test, test * sel) for sel in level_masks]
+    return summary(pred, y_test, test), [summary(pred, y_test, test * sel[None]) for sel in level_masks]
 
 
 def _to_host(a) -> np.ndarray:

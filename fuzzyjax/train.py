@@ -97,7 +97,7 @@ def make_optimizer(cfg: FinetuneConfig, params: Params) -> optax.GradientTransfo
 def loss(params: Params, z, u, y, w, cfg: FinetuneConfig) -> jax.Array:
     """Weighted mean loss over samples and outputs, residuals in units of the output scale."""
     pred = predict_batch(params, z, u)
-    r = (pred - y) / params.scaler.y_scale
+    r = (pred - y) / params.scaler.y_scale[None]
     per = 0.5 * jnp.square(r) if cfg.loss == "mse" else optax.losses.huber_loss(r, delta=cfg.huber_delta)
     return jnp.sum(w[:, None] * per) / (jnp.sum(w) * y.shape[1] + 1e-12)
 
@@ -109,6 +109,7 @@ def objective(params: Params, z, u, y, w, penalty, cfg: FinetuneConfig) -> jax.A
     value = loss(params, z, u, y, w, cfg)
     if penalty is None:
         return value
+    penalty = jnp.broadcast_to(penalty, params.theta.shape)  # per coefficient, the same for every rule and output
     return value + 0.5 * jnp.sum(penalty * jnp.square(params.theta)) / params.n_outputs
 
 
@@ -126,7 +127,7 @@ def solve_consequents(params: Params, batch: Batch, ls: LstsqConfig) -> jax.Arra
     firing = firing[..., 0] if firing.shape[-1] == 1 else firing
     return lstsq.fit_rule_coefficients(
         feats,
-        batch.y / params.scaler.y_scale,
+        batch.y / params.scaler.y_scale[None],
         firing,
         batch.train_w,
         mode=ls.mode,
@@ -161,8 +162,8 @@ def lm_residuals(premise: dict, args, ls: LstsqConfig):
     p = dataclasses.replace(p, theta=solve_consequents(p, batch, ls))
     w = batch.train_w
     scale = jnp.sqrt(w / (jnp.sum(w) * batch.y.shape[1] + 1e-12))[:, None]
-    r = (predict_batch(p, batch.z, batch.u) - batch.y) / p.scaler.y_scale * scale
-    return (r, jnp.sqrt(batch.penalty / p.n_outputs) * p.theta), None
+    r = (predict_batch(p, batch.z, batch.u) - batch.y) / p.scaler.y_scale[None] * scale
+    return (r, jnp.broadcast_to(jnp.sqrt(batch.penalty / p.n_outputs), p.theta.shape) * p.theta), None
 
 
 def _lm_problem(params: Params, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig):

@@ -8,6 +8,9 @@ import pytest
 
 from fuzzyjax.config import LstsqConfig
 
+# implicit rank promotion hides shape bugs, so every broadcast must be spelled out (as in equinox's conftest)
+jax.config.update("jax_numpy_rank_promotion", "raise")
+
 # the LS of the experiment configs (configs/*.yaml): the paper's per-rule robust fit
 EXPERIMENT_LSTSQ = LstsqConfig(mode="local", ridge=1e-3, huber_delta=1.345)
 

@@ -55,7 +55,7 @@ def test_recovers_known_polynomial_fuzzy_system(x64, mode):
     )
     params = fuzzyjax.fit(z, y, u, config=cfg, key=0)
     assert params.n_rules == 3
-    found = np.asarray(params.centres * params.scaler.z_scale + params.scaler.z_mean)
+    found = np.asarray(params.centres * params.scaler.z_scale[None] + params.scaler.z_mean[None])
     np.testing.assert_allclose(found[np.lexsort(found.T[::-1])], centres[np.lexsort(centres.T[::-1])], atol=0.05)
     zt, ut = blob_data(centres, 50, jnp.float64, seed=2)
     yt = fuzzyjax.predict(true, zt, ut)

@@ -252,7 +252,7 @@ def _elementwise_log_firing(p, z_std):
 
     sigma = membership.positive(p.raw_sigma)
     unc = membership.positive(p.raw_uncertainty) - membership.MIN_SPREAD
-    lo, hi = membership.log_interval(p.membership, z_std[:, None, :], p.centres, sigma, unc)
+    lo, hi = membership.log_interval(p.membership, z_std[:, None, :], p.centres[None], sigma[None], unc[None])
     return lo.sum(-1), hi.sum(-1)
 
 

@@ -10,6 +10,7 @@ import pytest
 from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.policy import demonstrations, draw_setup, episode_runner, run_episodes
 from fuzzyjax.schema import from_dict
+from fuzzyjax.sim import mjx_ops
 from fuzzyjax.sim.peg_transfer import (
     SceneConfig,
     grasp_update,
@@ -17,7 +18,6 @@ from fuzzyjax.sim.peg_transfer import (
     task_outcome,
 )
 from fuzzyjax.sim.peg_transfer.operators import StyleConfig
-from fuzzyjax.sim.peg_transfer.scene import mjx
 
 SCENE = SceneConfig(duration=24.0)
 STEADY = StyleConfig(
@@ -32,11 +32,11 @@ def scene():
 
 def _settle(scene, block_xyz, seconds=0.6):
     """Block released at rest at ``block_xyz`` with no grasp; its position after ``seconds``."""
-    mx = mjx.put_model(scene.model)
-    d = mjx.make_data(mx)
+    mx = mjx_ops.put_model(scene.model)
+    d = mjx_ops.make_data(mx)
     d = d.replace(qpos=d.qpos.at[0:3].set(jnp.asarray(block_xyz, jnp.float32)))
     n = round(seconds / scene.config.dt)
-    d = jax.jit(lambda d: jax.lax.fori_loop(0, n, lambda _, dd: mjx.step(mx, dd), d))(d)
+    d = jax.jit(lambda d: jax.lax.fori_loop(0, n, lambda _, dd: mjx_ops.step(mx, dd), d))(d)
     return np.asarray(d.qpos[0:3])
 
 

@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import io
 from collections.abc import Callable
-from contextlib import redirect_stdout
 from importlib import resources
 from typing import Any, ClassVar, NamedTuple
 
@@ -28,6 +26,7 @@ import mujoco
 import numpy as np
 
 from fuzzyjax.schema import Config, check
+from fuzzyjax.sim import mjx_ops
 from fuzzyjax.sim.peg_transfer.operators import (
     Obs,
     Style,
@@ -37,10 +36,6 @@ from fuzzyjax.sim.peg_transfer.operators import (
     right_script,
     step_hand,
 )
-
-with redirect_stdout(io.StringIO()):
-    # mjx prints "Failed to import warp" on stdout; the JAX implementation is used either way.
-    from mujoco import mjx
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,9 +180,9 @@ def draw_episodes(config: SceneConfig, key: jax.Array, n: int) -> Episode:
     k1, k2, k3 = jax.random.split(key, 3)
     u = lambda k, shape, half: jax.random.uniform(k, shape, minval=-half, maxval=half)
     return Episode(
-        peg_start=jnp.asarray(config.peg_start, jnp.float32) + u(k1, (n, 2), config.peg_jitter),
-        peg_target=jnp.asarray(config.peg_target, jnp.float32) + u(k2, (n, 2), config.peg_jitter),
-        handover=jnp.asarray(config.handover, jnp.float32) + u(k3, (n, 3), config.handover_jitter),
+        peg_start=jnp.asarray(config.peg_start, jnp.float32)[None] + u(k1, (n, 2), config.peg_jitter),
+        peg_target=jnp.asarray(config.peg_target, jnp.float32)[None] + u(k2, (n, 2), config.peg_jitter),
+        handover=jnp.asarray(config.handover, jnp.float32)[None] + u(k3, (n, 3), config.handover_jitter),
     )
 
 
@@ -236,7 +231,7 @@ def make_rollout(scene: Scene, right: Controller) -> Callable:
     """``rollout(episode, left_style, right_arg, key) -> Record`` for one episode (pure, jit-
     and vmap-able): the scripted operator's left hand, ``right`` on the right hand."""
     c, g = scene.config, scene.geometry
-    mx = mjx.put_model(scene.model)
+    mx = mjx_ops.put_model(scene.model)
     a = _addresses(scene.model)
     home_l, home_r = jnp.asarray(g.home_left), jnp.asarray(scene.home_right)
     hold_l, hold_r = jnp.asarray(g.hold_left), jnp.asarray(g.hold_right)
@@ -271,8 +266,8 @@ def make_rollout(scene: Scene, right: Controller) -> Callable:
         )
         open_ = jnp.float32(c.theta_open)
         q_open = qpos.at[jnp.array(a.jaw_left + a.jaw_right)].set(open_ / 2)
-        d0 = mjx.make_data(mx).replace(qpos=q_open, mocap_pos=mocap)
-        d0 = mjx.forward(mx, d0)
+        d0 = mjx_ops.make_data(mx).replace(qpos=q_open, mocap_pos=mocap)
+        d0 = mjx_ops.forward(mx, d0)
         carry0 = (
             d0,
             jnp.zeros(2, bool),
@@ -295,7 +290,7 @@ def make_rollout(scene: Scene, right: Controller) -> Callable:
                 ]
             )
             d = d.replace(ctrl=ctrl(cmd_l, cmd_r), eq_active=held)
-            d = jax.lax.fori_loop(0, c.substeps, lambda _, dd: mjx.step(mx, dd), d)
+            d = jax.lax.fori_loop(0, c.substeps, lambda _, dd: mjx_ops.step(mx, dd), d)
             row = Record(
                 p_left=obs.p_left,
                 p_right=obs.p_right,

@@ -16,10 +16,8 @@ trials run through one ``jax.jit(jax.vmap(trial))`` over a ``lax.scan`` of ``mjx
 from __future__ import annotations
 
 import functools
-import io
 import json
 from collections.abc import Callable
-from contextlib import redirect_stdout
 from typing import NamedTuple, cast
 
 import jax
@@ -28,6 +26,7 @@ import mujoco
 import numpy as np
 
 from fuzzyjax.schema import load_config
+from fuzzyjax.sim import mjx_ops
 from fuzzyjax.sim.batching import run_in_chunks
 from fuzzyjax.sim.pressing.config import PressingConfig
 from fuzzyjax.sim.pressing.contact import (
@@ -43,10 +42,6 @@ from fuzzyjax.sim.pressing.contact import (
     model_ids,
 )
 from fuzzyjax.sim.pressing.trials import Trials
-
-with redirect_stdout(io.StringIO()):
-    # mjx prints "Failed to import warp" on stdout; the JAX implementation is used either way.
-    from mujoco import mjx
 
 
 class Trajectory(NamedTuple):
@@ -195,7 +190,7 @@ def _make_simulator(config: PressingConfig) -> Simulator:
     calib_j = Calibration(*(jnp.asarray(a, jnp.float32) for a in calib))
     block, i_force, i_acc = model_ids(model)
     finger_mass = float(model.body_mass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "finger")])
-    mx = mjx.put_model(model)
+    mx = mjx_ops.put_model(model)
     dt, decim, n_samples = config.physics.dt, config.decimation, config.n_samples
     duration, h0 = config.trials.duration, config.pressing.approach_height
 
@@ -204,11 +199,11 @@ def _make_simulator(config: PressingConfig) -> Simulator:
         solref = contact_solref(calib_j, material, material_factor(config, x, y, pen), pen)
         m_t = mx.replace(geom_solref=mx.geom_solref.at[block].set(solref))
         d = d.replace(ctrl=command(traj, t, duration, h0))
-        return mjx.step(m_t, d)
+        return mjx_ops.step(m_t, d)
 
     def rollout(traj: Trajectory, material: Material) -> Rollout:
         q0 = command(traj, 0.0, duration, h0)  # start at rest on the first command: no kick
-        d0 = mjx.make_data(mx).replace(qpos=q0, ctrl=q0)
+        d0 = mjx_ops.make_data(mx).replace(qpos=q0, ctrl=q0)
 
         def sample(d, k):
             t0 = k * (decim * dt)
@@ -249,7 +244,7 @@ def sensor_model(config: PressingConfig, ft: jax.Array, key: jax.Array) -> jax.A
         bias = s.bias_std * jax.random.normal(k1, (3,))
         drift = s.drift_std * jax.random.normal(k2, (3,))
         noise = s.noise_std * jax.random.normal(k3, f.shape)
-        return f + bias + drift * t[:, None] + noise
+        return f + bias[None] + drift[None] * t[:, None] + noise
 
     return jax.vmap(one)(jnp.arange(trials), ft)
 
