@@ -21,6 +21,7 @@ from fuzzyjax import clustering, lstsq
 from fuzzyjax.config import FinetuneConfig, FitConfig
 from fuzzyjax.model import Params, Scaler, init_params, normalized_firing_one
 from fuzzyjax.polynomial import consequent_features, monomial_exponents, n_monomials
+from fuzzyjax.schema import FuzzyjaxWarning
 from fuzzyjax.train import Batch, TrainState, finetune, stopping_weights
 
 
@@ -76,7 +77,7 @@ def _safe_scale(s, ref):
 def fit_scaler(z, u, y, w) -> Scaler:
     """Weighted standardisation of ``z`` (mean/std) and RMS scaling of ``u`` and ``y``."""
     mean = jnp.sum(w[:, None] * z, 0) / jnp.sum(w)
-    std = _weighted_rms(z - mean, w)
+    std = _weighted_rms(z - mean[None], w)
     u_rms, y_rms = _weighted_rms(u, w), _weighted_rms(y, w)
     return Scaler(
         z_mean=mean,
@@ -91,7 +92,7 @@ def sample_centres(z, weights, n_rules: int, key) -> jax.Array:
     centres ``(n_rules, d)`` in standardised premise units. Jit- and vmap-able (sweeps)."""
     scaler = fit_scaler(z, z[:, :1], z[:, :1], weights)
     idx = jax.random.choice(key, z.shape[0], (n_rules,), replace=False, p=weights / jnp.sum(weights))
-    return ((z - scaler.z_mean) / scaler.z_scale)[idx]
+    return ((z - scaler.z_mean[None]) / scaler.z_scale[None])[idx]
 
 
 def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
@@ -107,7 +108,7 @@ def initial_centres(z, weights, config: FitConfig, key) -> jax.Array:
     if c.n_rules is not None:
         return sample_centres(z, w, c.n_rules, key)
     scaler = fit_scaler(z, z[:, :1], z[:, :1], w)
-    z_std = np.asarray((z - scaler.z_mean) / scaler.z_scale)
+    z_std = np.asarray((z - scaler.z_mean[None]) / scaler.z_scale[None])
     seed = int(jax.random.randint(key, (), 0, 2**31 - 1))
     return jnp.asarray(
         clustering.subtractive(
@@ -150,7 +151,7 @@ def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfi
     k_train = jax.random.split(key)[1]
     all_w = weights + val_weights
     scaler = fit_scaler(z, u, y, all_w)
-    z_std = (z - scaler.z_mean) / scaler.z_scale
+    z_std = (z - scaler.z_mean[None]) / scaler.z_scale[None]
 
     centres, memb = clustering.fuzzy_cmeans(
         z_std, centres0.shape[0], c.fcm_m, tol=c.fcm_tol, max_iter=c.fcm_max_iter, init=centres0, weights=all_w
@@ -180,9 +181,9 @@ def initial_model(z, y, u, weights, val_weights, centres0, key, config: FitConfi
         b_per_output=mc.b_per_output,
     )
     firing = jax.vmap(normalized_firing_one, in_axes=(None, 0))(params, z)
-    u_std = u / scaler.u_scale
+    u_std = u / scaler.u_scale[None]
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, mc.degree)
-    theta = lstsq.fit_consequents(feats, y / scaler.y_scale, firing, train_w, pen, lc)
+    theta = lstsq.fit_consequents(feats, y / scaler.y_scale[None], firing, train_w, pen, lc)
     ls_params = dataclasses.replace(params, theta=theta)
     info: dict[str, Any] = dict(
         effective_samples=lstsq.effective_samples(firing, train_w), n_coefficients=k, ls_params=ls_params
@@ -378,6 +379,7 @@ def fit(
             f"too few training samples for the consequents: {have:.1f} (firing-weighted) against "
             f"{need} coefficients per output; the ridge term (lstsq.ridge) decides the solution. "
             "Use fewer rules, a lower degree or more data.",
+            FuzzyjaxWarning,
             stacklevel=2,
         )
     return (params, info) if return_info else params
