@@ -16,7 +16,6 @@ through ``logging.getLogger("fuzzyjax")`` (progress at INFO); it prints nothing 
 """
 
 import logging
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING
 
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, ModelConfig, SelectConfig
@@ -24,11 +23,7 @@ from fuzzyjax.fit import FitInfo, fit, fit_rules, initial_centres
 from fuzzyjax.model import Params, predict, predict_interval
 from fuzzyjax.polynomial import dynamics_inputs
 from fuzzyjax.schema import ConfigError, FuzzyjaxWarning, load_config
-
-try:
-    __version__ = version("fuzzyjax")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+unknown"
+from fuzzyjax.version import __version__
 
 logging.getLogger("fuzzyjax").addHandler(logging.NullHandler())
 

@@ -260,7 +260,7 @@ def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = 
     ``dt = sample_dt`` and per-trial ground-truth ``material_*``.  Same key → same data.
     Pass a ``simulator`` from ``make_simulator`` to reuse its compiled function.
     """
-    from fuzzyjax import __version__
+    from fuzzyjax.version import __version__
 
     config = load_config(PressingConfig, config)
     sim = simulator if simulator is not None else make_simulator(config)
