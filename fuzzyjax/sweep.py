@@ -160,6 +160,15 @@ def _check_rules(config: FitConfig) -> None:
         raise ValueError("clustering.n_rules: a sweep needs a fixed rule count (set it in the config)")
 
 
+def _check_shapes(expected: dict[str, tuple], arrays: dict) -> None:
+    """``ValueError`` naming the first array whose shape differs from ``expected`` (``None``: any size)."""
+    for name, want in expected.items():
+        got = tuple(np.shape(arrays[name]))
+        if len(got) != len(want) or any(w is not None and g != w for g, w in zip(got, want)):
+            shown = ", ".join("*" if w is None else str(w) for w in want) + ("," if len(want) == 1 else "")
+            raise ValueError(f"{name}: must have shape ({shown}), got {got}")
+
+
 def _plan(
     config: FitConfig, mesh: Mesh | None, n_points: int, z, u, n_outputs: int, batch_size, chunk_size, fit: bool
 ) -> tuple[int | None, int | None]:
@@ -231,8 +240,19 @@ def fit_many(
       Stacked :class:`Params` (leading axis ``P``), sharded along ``P`` when it divides evenly.
     """
     _check_rules(config)
+    n, n_samples = np.shape(weights)[0], np.shape(z)[0]
+    _check_shapes(
+        {
+            "z": (n_samples, None),
+            "y": (n_samples, None),
+            "u": (n_samples, None),
+            "weights": (n, n_samples),
+            "val_weights": (n, n_samples),
+            "keys": (n,),
+        },
+        dict(z=z, y=y, u=u, weights=weights, val_weights=val_weights, keys=keys),
+    )
     mesh = point_mesh(devices)
-    n = weights.shape[0]
     batch_size, _ = _plan(config, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
     idx = _pad_index(n, mesh)
     points = [a[idx] for a in (weights, val_weights, keys)]
@@ -314,6 +334,31 @@ def evaluate(
       test trials, and per level under ``"level<k>/<name>"``.
     """
     _check_rules(config)
+    trials, p = np.shape(z)[0], np.shape(train_masks)[0]
+    t = np.shape(z)[1] if np.ndim(z) == 3 else None
+    m = np.shape(y_test)[-1] if np.ndim(y_test) == 3 else None
+    _check_shapes(
+        {
+            "z": (trials, t, None),
+            "u": (trials, t, None),
+            "y_train": (trials, t, m),
+            "y_test": (trials, t, None),
+            "train_masks": (p, trials),
+            "keys": (p,),
+            "levels": (trials,),
+            **({} if val_masks is None else {"val_masks": (p, trials)}),
+        },
+        dict(
+            z=z,
+            u=u,
+            y_train=y_train,
+            y_test=y_test,
+            train_masks=train_masks,
+            keys=keys,
+            levels=levels,
+            val_masks=val_masks,
+        ),
+    )
     mesh = point_mesh(devices)
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)

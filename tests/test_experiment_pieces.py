@@ -161,3 +161,19 @@ def test_fuzzy_models_beat_lkv_on_a_cubic_spring(tiny_sweep):
         for s in (model_spec("lkv", base), model_spec("it2pfmbl_ls", base))
     )
     assert np.all(it2["rmse"] < 0.5 * lkv["rmse"]), (it2["rmse"], lkv["rmse"])
+
+
+def test_sweep_refuses_arrays_of_the_wrong_shape_naming_them(tiny_sweep):
+    z, u, y, levels, masks, keys, base = tiny_sweep
+    cfg = model_spec("it2pfmbl", base).config
+    trials, t, _ = z.shape
+    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)
+    w = jnp.repeat(jnp.asarray(masks, jnp.float32), t, axis=1)
+    with pytest.raises(ValueError, match=r"^y: must have shape \(2394, \*\), got \(2393, 1\)$"):
+        fit_many(cfg, flat(z), flat(y)[1:], flat(u), w, jnp.zeros_like(w), keys)
+    with pytest.raises(ValueError, match=r"^keys: must have shape \(4,\), got \(3,\)$"):
+        fit_many(cfg, flat(z), flat(y), flat(u), w, jnp.zeros_like(w), keys[:3])
+    with pytest.raises(ValueError, match=r"^train_masks: must have shape \(4, 6\), got \(4, 5\)$"):
+        evaluate(cfg, z, u, y, y, masks[:, :5], keys, levels)
+    with pytest.raises(ValueError, match=r"^levels: must have shape \(6,\)"):
+        evaluate(cfg, z, u, y, y, masks, keys, levels[:2])
