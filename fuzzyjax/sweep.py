@@ -161,7 +161,8 @@ def _check_rules(config: FitConfig) -> None:
 
 
 def _check_shapes(expected: dict[str, tuple], arrays: dict) -> None:
-    """``ValueError`` naming the first array whose shape differs from ``expected`` (``None``: any size)."""
+    """``ValueError`` naming the first of ``arrays`` (a namespace, e.g. the caller's ``locals()``)
+    whose shape differs from ``expected`` (``None``: any size)."""
     for name, want in expected.items():
         got = tuple(np.shape(arrays[name]))
         if len(got) != len(want) or any(w is not None and g != w for g, w in zip(got, want)):
@@ -241,17 +242,8 @@ def fit_many(
     """
     _check_rules(config)
     n, n_samples = np.shape(weights)[0], np.shape(z)[0]
-    _check_shapes(
-        {
-            "z": (n_samples, None),
-            "y": (n_samples, None),
-            "u": (n_samples, None),
-            "weights": (n, n_samples),
-            "val_weights": (n, n_samples),
-            "keys": (n,),
-        },
-        dict(z=z, y=y, u=u, weights=weights, val_weights=val_weights, keys=keys),
-    )
+    shapes = dict(z=(n_samples, None), y=(n_samples, None), u=(n_samples, None), keys=(n,))
+    _check_shapes(shapes | dict(weights=(n, n_samples), val_weights=(n, n_samples)), locals())
     mesh = point_mesh(devices)
     batch_size, _ = _plan(config, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
     idx = _pad_index(n, mesh)
@@ -337,28 +329,9 @@ def evaluate(
     trials, p = np.shape(z)[0], np.shape(train_masks)[0]
     t = np.shape(z)[1] if np.ndim(z) == 3 else None
     m = np.shape(y_test)[-1] if np.ndim(y_test) == 3 else None
-    _check_shapes(
-        {
-            "z": (trials, t, None),
-            "u": (trials, t, None),
-            "y_train": (trials, t, m),
-            "y_test": (trials, t, None),
-            "train_masks": (p, trials),
-            "keys": (p,),
-            "levels": (trials,),
-            **({} if val_masks is None else {"val_masks": (p, trials)}),
-        },
-        dict(
-            z=z,
-            u=u,
-            y_train=y_train,
-            y_test=y_test,
-            train_masks=train_masks,
-            keys=keys,
-            levels=levels,
-            val_masks=val_masks,
-        ),
-    )
+    shapes = dict(z=(trials, t, None), u=(trials, t, None), y_train=(trials, t, m), y_test=(trials, t, None))
+    shapes |= dict(train_masks=(p, trials), keys=(p,), levels=(trials,))
+    _check_shapes(shapes if val_masks is None else shapes | dict(val_masks=(p, trials)), locals())
     mesh = point_mesh(devices)
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)
