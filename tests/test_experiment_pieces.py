@@ -128,12 +128,17 @@ def tiny_sweep():
     return z, u, y, levels, masks, keys, base
 
 
+def _flat_points(z, masks):
+    """Samples of ``(trials, T, .)`` arrays as rows, and the ``(P, trials * T)`` training weights of ``masks``."""
+    trials, t, _ = z.shape
+    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)
+    return flat, jnp.repeat(jnp.asarray(masks, jnp.float32), t, axis=1)
+
+
 def test_vmapped_sweep_equals_separate_fits(tiny_sweep):
     z, u, y, levels, masks, keys, base = tiny_sweep
     spec = model_spec("it2pfmbl", base).config
-    trials, t, _ = z.shape
-    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)
-    weights = jnp.repeat(jnp.asarray(masks, jnp.float32), t, axis=1)
+    flat, weights = _flat_points(z, masks)
     batched = fit_many(spec, flat(z), flat(y), flat(u), weights, jnp.zeros_like(weights), keys, batch_size=2)
     for i in range(len(keys)):
         single = fit_many(
@@ -166,9 +171,7 @@ def test_fuzzy_models_beat_lkv_on_a_cubic_spring(tiny_sweep):
 def test_sweep_refuses_arrays_of_the_wrong_shape_naming_them(tiny_sweep):
     z, u, y, levels, masks, keys, base = tiny_sweep
     cfg = model_spec("it2pfmbl", base).config
-    trials, t, _ = z.shape
-    flat = lambda a: jnp.asarray(a).reshape(trials * t, -1)
-    w = jnp.repeat(jnp.asarray(masks, jnp.float32), t, axis=1)
+    flat, w = _flat_points(z, masks)
     with pytest.raises(ValueError, match=r"^y: must have shape \(2394, \*\), got \(2393, 1\)$"):
         fit_many(cfg, flat(z), flat(y)[1:], flat(u), w, jnp.zeros_like(w), keys)
     with pytest.raises(ValueError, match=r"^keys: must have shape \(4,\), got \(3,\)$"):

@@ -1,5 +1,5 @@
 <!--
-  Bimanual peg transfer (fuzzyjax issue 7), after the FLS peg-transfer task of the paper.
+  Bimanual peg transfer, after the FLS peg-transfer task of the paper.
 
   Two Cartesian grippers (left: the operator; right: the Robotic Partner), each on three slide
   joints x, y, z (displacements from its home position) driven by position servos, with two
@@ -8,7 +8,7 @@
   block is a free body: a square ring of four boxes around a hole wider than a peg.
 
   Only the block collides, with the board and the pegs (contype/conaffinity masks 2 / 1); the
-  grippers and jaws are visual.  The grasp is the documented simplification of issue 7: a weld
+  grippers and jaws are visual.  The grasp is a documented simplification (fuzzyjax.sim.peg_transfer.scene): a weld
   between the block and a wrist, switched on through eq_active when that gripper's jaws are
   closed and its grasp point was within reach of the block at the moment they closed
   (fuzzyjax.sim.peg_transfer.grasp_update); everything else (gravity, the block resting on the

@@ -1,5 +1,5 @@
 <!--
-  H-Man-like finger-pressing platform (fuzzyjax issue 3).
+  H-Man-like finger-pressing platform (fuzzyjax.sim.pressing).
 
   A planar gantry (slide joints x, y) carries a pressing axis (slide z) and a finger with a
   spherical tip and a 6-axis F/T sensor site at the finger mount.  The tip presses a fixed
