@@ -150,6 +150,9 @@ def sweep(size: dict) -> Iterator[dict]:
     yield row
 
 
+SIM_FIXED_CHUNK = 1024  # the chunk the auto size is measured against
+
+
 def sim(size: dict) -> Iterator[dict]:
     from fuzzyjax.schema import load_config
     from fuzzyjax.sim import PressingConfig
@@ -157,26 +160,24 @@ def sim(size: dict) -> Iterator[dict]:
     base = load_config(PressingConfig, ROOT / "configs" / "pressing.yaml").to_dict()
     for n in size["sim_trials"]:
         per_level = -(-n // 3)
-        chunk = min(base["physics"]["chunk_size"], 3 * per_level)
-        config = load_config(
-            PressingConfig,
-            {
-                **base,
-                "trials": {**base["trials"], "per_level": per_level},
-                "physics": {**base["physics"], "chunk_size": chunk},
-            },
-        )
-        yield _sim_row(config, n, chunk)
+        config = load_config(PressingConfig, {**base, "trials": {**base["trials"], "per_level": per_level}})
+        # the config's chunk size (auto: from the free memory) beside a fixed 1024 where that splits the trials
+        for chunk in ["auto", *([SIM_FIXED_CHUNK] if n > SIM_FIXED_CHUNK else [])]:
+            yield _sim_row(config, n, chunk)
 
 
-def _sim_row(config, n: int, chunk: int) -> dict:
+def _sim_row(config, n: int, chunk) -> dict:
     from fuzzyjax.sim import pressing
 
     steps = round(config.trials.duration / config.physics.dt)
     traj, material = jax.tree.map(lambda a: a[:n], pressing.sample_trials(config, jax.random.key(0)))
+    sim_ = pressing.make_simulator(config)
+    label = f"chunk {chunk}"
+    if chunk == "auto":
+        chunk = pressing.auto_chunk_size(sim_, n)
+        label = f"chunk auto = {chunk}"
 
     def run():
-        sim_ = pressing.make_simulator(config)  # cached after the first pass
         return pressing.run_batched(sim_, traj, material, chunk_size=chunk)
 
     # each pass moves every chunk's results to the host, as simulate() does; a big CPU run
@@ -186,7 +187,7 @@ def _sim_row(config, n: int, chunk: int) -> dict:
         compile_s, wall_s, runs = _passes(run, passes)
     row = new_row(
         "sim",
-        f"chunk {chunk}",
+        label,
         n=n * steps,
         trials=n,
         compile_s=compile_s,
@@ -199,6 +200,8 @@ def _sim_row(config, n: int, chunk: int) -> dict:
     )
     if jax.default_backend() == "gpu":
         set_target(row, ">=1e6 steps/s", row["throughput"] >= 1e6)
+        if n >= 8192 and label.startswith("chunk auto"):
+            set_target(row, ">=5e6 steps/s at 8192+ trials", row["throughput"] >= 5e6)
     return row
 
 

@@ -97,7 +97,7 @@ SIZES = {
         "numpy_max_n": _M,
         "trials": [PAPER_TRIALS, 10 * PAPER_TRIALS, 100 * PAPER_TRIALS],
         "sweep": "full",
-        "sim_trials": [150, 1024, 16384],
+        "sim_trials": [150, 1024, 8192, 16384],
         "fit": {"n": 20_000, "epochs": None},
         "runs": 5,
         "budget_s": 30.0,

@@ -8,7 +8,7 @@ physics:
   dt: 0.001              # physics step [s]
   sample_dt: 0.01        # stored sample time ΔT [s] (a whole multiple of dt)
   solver_iterations: 8
-  chunk_size: 1024       # trials per compiled call
+  chunk_size: auto       # trials per compiled call: as many as fit the free memory (or an integer)
 robot:
   mass_x: 2.0            # [kg] x carriage
   mass_y: 1.0            # [kg] y carriage

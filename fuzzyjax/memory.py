@@ -1,5 +1,6 @@
-"""Memory model of a sweep: the device bytes one fit point and one predicted sample take, the
-free memory of a device, and the sweep batch size chosen from them.
+"""Memory models of the batched computations: the device bytes one fit point, one predicted
+sample and one simulated trial take, the free memory of a device, and the batch and chunk sizes
+chosen from them.
 
 An estimate for choosing a batch size, not an allocator: a fit point peaks in its robust least
 squares (:func:`fit_point_bytes`), a predicted sample in its firing and consequent temporaries
@@ -20,6 +21,7 @@ FIT_SYSTEM_SQUARES = 3  # (k, k) arrays per LS system (S, L, L^-1)
 FIT_REGRESSOR_COPIES = {"local": 1, "global": 2}  # extra (N, k) regressor matrices beside the systems
 FIT_SAMPLE_ARRAYS = 2  # copies of the per-sample terms (features, firing, memberships) live at once
 CV_SYSTEM_SQUARES = 6  # (k, k) arrays per cross-validated LS system (S, L, L^-1 and the factorisation's carries)
+SIM_DATA_COPIES = 4  # simulation state (mjx.Data) copies per trial: the scan carries and the step's temporaries
 STATED_FACTOR = 2.0  # tests: compiled temp bytes / model bytes within [1 / factor, factor]
 CPU_FRACTION = 0.5  # of the host's available RAM a sweep may plan with (shared with everything else)
 GPU_FRACTION = 0.8  # of a GPU's free pool (bytes_limit - bytes_in_use): room for fragmentation
@@ -117,3 +119,19 @@ def chunk_size(sample_bytes: int, n_samples: int, n_parallel: int, free: int) ->
     """Samples per prediction chunk so that ``n_parallel`` points x chunk samples fit in ``free``
     bytes (at least 1, at most ``n_samples``: one chunk, no streaming, when all fit)."""
     return max(1, min(n_samples, free // max(sample_bytes * n_parallel, 1)))
+
+
+def sim_trial_bytes(data_bytes: int, n_samples: int, n_records: int = 4, itemsize: int = 4) -> int:
+    """Device bytes of one simulated trial (a rollout under ``vmap``).
+
+    ``c D + s T r 3``: :data:`SIM_DATA_COPIES` copies of the ``D`` bytes of one simulation state
+    (``mjx.Data``) and the trial's record, ``T`` samples of ``r`` 3-vectors (position, velocity,
+    F/T and contact force) of ``s`` bytes.
+    """
+    return SIM_DATA_COPIES * data_bytes + itemsize * n_samples * n_records * 3
+
+
+def sim_chunk_size(trial_bytes: int, n_trials: int, free: int) -> int:
+    """Trials per simulation chunk: as many as fit in ``free`` bytes (at least 1, at most
+    ``n_trials``), evened out like :func:`batch_size` so that the chunks have one width."""
+    return batch_size(trial_bytes, n_trials, free)

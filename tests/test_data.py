@@ -1,6 +1,7 @@
 """Tests of the Trials container and its .npz format."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,6 +161,12 @@ def test_load_or_simulate_replaces_a_stale_simulation_but_never_measured_data(tm
     assert calls == [0, 1] and "simulated from another config or seed" in caplog.text
     assert not np.array_equal(other.x, first.x)
     load_or_simulate(path, "configs/pressing_small_clean.yaml", 1)
+    assert calls == [0, 1, 1]
+    # a config that runs the same trials in other chunks asks for the same data
+    rechunked = tmp_path / "rechunked.yaml"
+    clean = Path("configs/pressing_small_clean.yaml").read_text()
+    rechunked.write_text(clean.replace("chunk_size: 12", "chunk_size: auto"))
+    load_or_simulate(path, rechunked, 1)
     assert calls == [0, 1, 1]
     measured = tmp_path / "measured.npz"
     dataclasses.replace(make_trials(), metadata="{}").save(measured)

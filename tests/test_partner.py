@@ -7,7 +7,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import rerun as rr
 from conftest import EXPERIMENT_LSTSQ
 
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig
@@ -289,6 +288,7 @@ def test_tiny_end_to_end(tiny_run, tmp_path):
     assert set(measures.MEASURES) <= set(rows) and {"ci_low", "boot_high"} <= set(rows["operator_effort_s"])
     assert set(summary["validation"]["vs_alone"]["it2pfmbl"]["mcnemar"]) == {"success", "within_limit"}
     assert all(p.stat().st_size > 0 for p in files["plots"])
+    rr = pytest.importorskip("rerun")
     entities = {c.entity_path for c in rr.chunk.RrdReader(files["recording"]).stream()}
     assert {"/episodes/0/right/position", "/episodes/0/theta/left", "/episodes/0/block/path"} <= entities
 

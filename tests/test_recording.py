@@ -1,12 +1,13 @@
 import numpy as np
 import pytest
-import rerun as rr
-from rerun.chunk import RrdReader
 
 import fuzzyjax
 from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig
 from fuzzyjax.force.recording import CALIBRATED_SERIES, FORCE_SERIES, TrialRecord, trial_record, write_recording
 
+# every test here reads a rerun recording: without rerun-sdk installed there is nothing to test
+rr = pytest.importorskip("rerun")
+RrdReader = rr.chunk.RrdReader
 N_RULES = 4
 
 

@@ -6,8 +6,6 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-import rerun as rr
-from rerun.chunk import RrdReader
 
 import fuzzyjax
 from fuzzyjax.checkpoint import CheckpointError, latest_step, load_model
@@ -184,9 +182,10 @@ def test_recorded_trials_take_turns_over_depth_levels():
 
 
 def test_recording_holds_the_recorded_test_trials_and_the_loss(finished, data_path, tmp_path):
+    rr = pytest.importorskip("rerun")
     path = runner.record(finished.run_dir, tmp_path / "run.rrd")
     rows, depth = {}, {}
-    for chunk in RrdReader(path).stream():
+    for chunk in rr.chunk.RrdReader(path).stream():
         if not chunk.is_static:
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
             if chunk.entity_path.endswith("/press_depth"):
@@ -267,9 +266,10 @@ def test_calibrated_metrics_report_the_band_on_the_test_trials(data_path, calibr
 
 
 def test_recording_of_a_calibrated_run_holds_the_calibrated_band(data_path, calibrated, tmp_path):
+    rr = pytest.importorskip("rerun")
     path = runner.record(calibrated.run_dir, tmp_path / "run.rrd")
     values, documents = {}, {}
-    for chunk in RrdReader(path).stream():
+    for chunk in rr.chunk.RrdReader(path).stream():
         batch = chunk.to_record_batch()
         if "Scalars:scalars" in batch.schema.names and not chunk.is_static:
             values.setdefault(chunk.entity_path, []).extend(batch.column("Scalars:scalars").to_pylist())

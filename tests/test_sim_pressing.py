@@ -17,7 +17,7 @@ import pressing_probes
 import pytest
 import scipy.optimize
 
-from fuzzyjax import cli
+from fuzzyjax import cli, memory
 from fuzzyjax.schema import load_config
 from fuzzyjax.sim import PressingConfig, pressing, simulate
 from fuzzyjax.sim.pressing.trials import Trials
@@ -297,11 +297,22 @@ def test_chunking_gives_same_trials(dataset, config, sim):
     traj, mat = pressing.sample_trials(config, jax.random.split(jax.random.key(7))[0])
     whole = pressing.run_batched(sim, traj, mat)
     np.testing.assert_array_equal(whole.x, dataset.x_true)
+    # the chunk size is how the trials run, not what they are (data files are compared without it)
+    for got, want in zip(pressing.run_batched(sim, traj, mat, chunk_size=5), whole):
+        np.testing.assert_array_equal(got, want)
     # A trial's parameters depend only on its index, not on the batch it is drawn with.
     bigger = load_config(PressingConfig, {**config.to_dict(), "trials": {"per_level": 6, "duration": 2.0}})
     t2, _ = pressing.sample_trials(bigger, jax.random.key(0))
     t1, _ = pressing.sample_trials(config, jax.random.key(0))
     np.testing.assert_array_equal(t1.start[:4], t2.start[:4])
+
+
+def test_the_trial_memory_model_matches_the_compiled_program(dataset, config, sim):
+    traj, mat = pressing.sample_trials(config, jax.random.key(0))
+    compiled = sim.batched.lower(traj, mat).compile().memory_analysis()  # the module's program: cached
+    per_trial = (compiled.temp_size_in_bytes + compiled.output_size_in_bytes) / BATCH
+    assert 1 / memory.STATED_FACTOR <= sim.trial_bytes / per_trial <= memory.STATED_FACTOR
+    assert pressing.auto_chunk_size(sim, BATCH) == BATCH  # a few trials fit any device at once
 
 
 def test_sensor_model(dataset, config):
@@ -373,6 +384,7 @@ def test_measured_kinematics_of_the_realistic_preset(dataset, config):
         ({"trials": {"per_level": 2.5}}, "trials.per_level"),
         ({"physics": {"sample_dt": 0.0015}}, "physics.sample_dt"),
         ({"sensor": 3}, "sensor"),
+        ({"physics": {"chunk_size": 0}}, r"physics\.chunk_size: must be 'auto' or an integer >= 1, got 0"),
     ],
 )
 def test_bad_config_refused(override, key):

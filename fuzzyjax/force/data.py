@@ -134,6 +134,12 @@ def dynamics_dataset(trials: Trials, premise: str = "paper"):
     return z, u, np.asarray(trials.force[:, 1:])
 
 
+def _what_is_simulated(config: dict) -> dict:
+    """A pressing config's dict without ``physics.chunk_size``: how many trials run at once does not
+    change the data."""
+    return {**config, "physics": {k: v for k, v in config.get("physics", {}).items() if k != "chunk_size"}}
+
+
 def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -> Trials:
     """Trials at ``path``, or simulated from the pressing config ``simulate_config`` with ``seed``
     and saved there when it does not exist. A file that records another simulation (its
@@ -149,8 +155,8 @@ def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -
         return cached
     config = load_config(PressingConfig, simulate_config)
     if cached is not None:
-        wanted = json.loads(json.dumps(config.to_dict()))  # tuples as the file's lists
-        if saved["config"] == wanted and saved.get("seed", seed) == seed:
+        wanted = _what_is_simulated(json.loads(json.dumps(config.to_dict())))  # tuples as the file's lists
+        if _what_is_simulated(saved["config"]) == wanted and saved.get("seed", seed) == seed:
             return cached
         log.warning("data.path: %s was simulated from another config or seed; simulating it again", path)
     trials = simulate(config, seed)

@@ -14,6 +14,7 @@ import dataclasses
 import math
 from typing import ClassVar, Literal
 
+from fuzzyjax.config import check_size
 from fuzzyjax.schema import Config, ConfigError, bounded, check
 
 
@@ -28,7 +29,11 @@ class PhysicsConfig(Config):
     dt: float = bounded(0.001, 0.0, 0.01, lo_open=True, doc="physics time step [s]")
     sample_dt: float = bounded(0.01, 0.0, 1.0, lo_open=True, doc="stored sample time ΔT [s]")
     solver_iterations: int = bounded(8, 1, 100, doc="Newton iterations per step")
-    chunk_size: int = bounded(1024, 1, doc="trials per compiled call (memory bound)")
+    # trials per compiled call; "auto": as many as fit the device's free memory (fuzzyjax.memory.sim_chunk_size)
+    chunk_size: int | Literal["auto"] = "auto"
+
+    def validate(self) -> None:
+        check_size(self.chunk_size, "chunk_size")
 
 
 @dataclasses.dataclass(frozen=True)

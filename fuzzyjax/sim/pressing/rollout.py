@@ -23,13 +23,14 @@ from __future__ import annotations
 import functools
 import json
 from collections.abc import Callable
-from typing import NamedTuple, cast
+from typing import Literal, NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from fuzzyjax import memory
 from fuzzyjax.schema import load_config
 from fuzzyjax.sim import mjx_ops
 from fuzzyjax.sim.batching import run_in_chunks
@@ -170,6 +171,7 @@ class Simulator(NamedTuple):
     calibration: contact.Calibration
     rollout: Callable[[Trajectory, contact.Material], Rollout]
     batched: Callable[[Trajectory, contact.Material], Rollout]
+    trial_bytes: int  # device bytes of one trial of ``batched`` (fuzzyjax.memory.sim_trial_bytes)
 
 
 def make_simulator(config) -> Simulator:
@@ -241,22 +243,33 @@ def _make_simulator(config: PressingConfig) -> Simulator:
         _, (x, v, ft, contact) = jax.lax.scan(sample, (d0, state0), jnp.arange(n_samples))
         return Rollout(x=x, v=v, ft=ft, contact=contact)
 
-    return Simulator(config, model, calib, rollout, jax.jit(jax.vmap(rollout)))
+    state = jax.eval_shape(mjx_ops.make_data, mx)
+    data_bytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(state))
+    trial_bytes = memory.sim_trial_bytes(data_bytes, n_samples)
+    return Simulator(config, model, calib, rollout, jax.jit(jax.vmap(rollout)), trial_bytes)
 
 
-def run_batched(sim: Simulator, traj: Trajectory, material: contact.Material, chunk_size: int | None = None) -> Rollout:
+def run_batched(
+    sim: Simulator, traj: Trajectory, material: contact.Material, chunk_size: int | Literal["auto"] | None = None
+) -> Rollout:
     """Run all trials through ``sim.batched`` in chunks of equal size (one compilation).
 
+    ``chunk_size`` (default: the config's ``physics.chunk_size``) trials per chunk; ``"auto"``: as
+    many as fit the free memory of the local devices (:func:`fuzzyjax.memory.sim_chunk_size`).
     Each chunk is split over the local devices when its size allows; the last one is padded
     (:func:`fuzzyjax.sim.batching.run_in_chunks`).  Returns NumPy arrays of shape (trials, T, 3).
     """
-    return run_in_chunks(
-        sim.batched,
-        (traj, material),
-        chunk_size or sim.config.physics.chunk_size,
-        label="simulate",
-        unit="trials",
-    )
+    size = chunk_size or sim.config.physics.chunk_size
+    if size == "auto":
+        size = auto_chunk_size(sim, traj.start.shape[0])
+    return run_in_chunks(sim.batched, (traj, material), size, label="simulate", unit="trials")
+
+
+def auto_chunk_size(sim: Simulator, n_trials: int) -> int:
+    """Trials per chunk of ``sim.batched`` that fit the free memory of the local devices together."""
+    devices = jax.local_devices()
+    free = memory.free_bytes(devices[0], sharing=len(devices)) * len(devices)
+    return memory.sim_chunk_size(sim.trial_bytes, n_trials, free)
 
 
 def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = None) -> Trials:
