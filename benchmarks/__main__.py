@@ -1,11 +1,11 @@
-"""Speed benchmarks of fuzzyjax against a NumPy and a pyit2fls reference, in one run.
+"""Speed benchmarks of fuzzyjax against a NumPy, a pyit2fls and an anfis-toolbox reference, in one run.
 
-    python -m benchmarks [--size tiny|small|full] [--only inference,km,lstsq,epoch,sweep,sim,fit]
+    python -m benchmarks [--size tiny|small|full] [--only inference,km,lstsq,epoch,hybrid,sweep,sim,fit]
                          [--out results/bench/<backend>.csv] [--profile DIR]
 
 Prints one table row per workload and size as it finishes (progress on stderr) and writes all
 rows to CSV (columns: :data:`benchmarks.table.COLUMNS`). What each workload measures:
-:mod:`benchmarks.workloads`, :mod:`benchmarks.end_to_end`; how: :mod:`benchmarks.measure`.
+:mod:`benchmarks.workloads`, :mod:`benchmarks.anfis_peer`, :mod:`benchmarks.end_to_end`; how: :mod:`benchmarks.measure`.
 ``tiny`` is the CI smoke size (seconds), ``small`` minutes on a laptop CPU, ``full`` the sizes of
 the performance targets (N up to 10^7, 100× the paper's data set, the whole few-shot sweep, 16384 simulated trials;
 sizes that do not fit in memory become rows with a note). ``--profile DIR`` records a JAX-profiler
@@ -21,7 +21,7 @@ import platform
 import sys
 import time
 
-WORKLOADS = ("inference", "km", "lstsq", "epoch", "sweep", "sim", "fit")
+WORKLOADS = ("inference", "km", "lstsq", "epoch", "hybrid", "sweep", "sim", "fit")
 
 
 def parse_args(argv):
@@ -61,7 +61,7 @@ def main(argv=None) -> list[dict]:
     args = parse_args(argv)
     import jax
 
-    from benchmarks import end_to_end, profile, table, workloads
+    from benchmarks import anfis_peer, end_to_end, profile, table, workloads
 
     size = workloads.SIZES[args.size]
     run = {
@@ -69,6 +69,7 @@ def main(argv=None) -> list[dict]:
         "km": workloads.km,
         "lstsq": workloads.lstsq_init,
         "epoch": workloads.epoch,
+        "hybrid": anfis_peer.hybrid,
         "sweep": end_to_end.sweep,
         "sim": end_to_end.sim,
         "fit": end_to_end.fit,

@@ -71,6 +71,16 @@ def sincos(n: int, seed: int = 0):
     return tuple(a.astype(np.float32) for a in (z, y, y_true))
 
 
+def tsk4(n: int, seed: int = 0):
+    """``n`` samples of a smooth 4-input function on ``[-1, 1]^4`` (the hybrid-epoch peer's data,
+    :mod:`benchmarks.anfis_peer`): ``z (n, 4)``, ``y (n,)`` with Gaussian noise of 0.05; float32."""
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(-1.0, 1.0, (n, 4))
+    y = np.sin(np.pi * z[:, 0]) * np.cos(0.5 * np.pi * z[:, 1]) + 0.5 * z[:, 2] ** 2 - 0.3 * z[:, 3]
+    y = y + 0.05 * rng.normal(size=n)
+    return z.astype(np.float32), y.astype(np.float32)
+
+
 def random_params(z, u, n_rules: int, degree: int, seed: int = 0) -> fuzzyjax.Params:
     """A random ``n_rules`` IT2 model (uncertain std) whose scaler standardises ``z``, ``u``.
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import jax
 
 # every row has every column ("" where it does not apply); epochs, test_nrmse and ratio are the
-# fit workload's (benchmarks.end_to_end.fit)
+# fit workload's (benchmarks.end_to_end.fit), start_rmse and train_rmse the hybrid peer's
+# (benchmarks.anfis_peer), which also fills epochs and ratio
 COLUMNS = (
     "workload",
     "variant",
@@ -31,6 +32,8 @@ COLUMNS = (
     "vs_pyit2fls",
     "max_err",
     "epochs",
+    "start_rmse",
+    "train_rmse",
     "test_nrmse",
     "ratio",
     "target",
@@ -57,6 +60,7 @@ _SHOWN = (
     ("vs_pyit2fls", 11),
     ("max_err", 8),
     ("epochs", 6),
+    ("train_rmse", 10),
     ("test_nrmse", 10),
     ("ratio", 6),
     ("target", 14),

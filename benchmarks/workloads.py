@@ -66,6 +66,7 @@ SIZES = {
         "trials": [3],
         "sweep": "tiny",
         "sim_trials": [3],
+        "hybrid": [(500, 3)],  # (samples, epochs) of the anfis-toolbox peer
         "fit": {"n": 300, "epochs": 20},
         "runs": 3,
         "budget_s": 10.0,
@@ -82,6 +83,7 @@ SIZES = {
         "trials": [PAPER_TRIALS],
         "sweep": "small",
         "sim_trials": [150],
+        "hybrid": [(500, 50)],
         "fit": {"n": 2000, "epochs": None},
         "runs": 3,
         "budget_s": 60.0,
@@ -98,6 +100,7 @@ SIZES = {
         "trials": [PAPER_TRIALS, 10 * PAPER_TRIALS, 100 * PAPER_TRIALS],
         "sweep": "full",
         "sim_trials": [150, 1024, 8192, 16384],
+        "hybrid": [(500, 100), (50_000, 5)],
         "fit": {"n": 20_000, "epochs": None},
         "runs": 5,
         "budget_s": 30.0,

@@ -49,10 +49,11 @@ def test_entry_point_tiny_writes_every_workload(tmp_path):
         ("fit", "gradient"),
         ("fit", "select K=5"),
     } <= kinds
-    assert {r["workload"] for r in rows} == {"inference", "km", "lstsq", "epoch", "sweep", "sim", "fit"}
+    assert {r["workload"] for r in rows} == {"inference", "km", "lstsq", "epoch", "hybrid", "sweep", "sim", "fit"}
     for r in rows:
-        assert r["backend"] == "cpu" and not r["note"].startswith("skipped")
-        assert float(r["wall_s"]) > 0 and float(r["throughput"]) > 0 and float(r["compile_s"]) >= 0
+        peer = r["variant"] == "anfis-toolbox"  # NumPy, nothing compiled
+        assert r["backend"] == ("numpy" if peer else "cpu") and not r["note"].startswith("skipped")
+        assert float(r["wall_s"]) > 0 and float(r["throughput"]) > 0 and (peer or float(r["compile_s"]) >= 0)
     # JAX (float32) computes the same model as the float64 references
     assert all(float(r["max_err"]) < 1e-4 for r in rows if r["max_err"])
     # the fits learn the function, even at 20 epochs; the selection row says what it is compared with
@@ -61,6 +62,16 @@ def test_entry_point_tiny_writes_every_workload(tmp_path):
     assert float(fits["default"]["ratio"]) > 0 and float(fits["select K=5"]["ratio"]) > 0
     assert float(fits["fixed penalty"]["ratio"]) > 0
     assert fits["select K=5"]["target"] == "<=5x one fit" and "selection alone" in fits["select K=5"]["note"]
+
+
+def test_hybrid_peer_starts_from_anfis_toolboxs_own_model():
+    from benchmarks import anfis_peer
+
+    peer, ours = anfis_peer.hybrid({"hybrid": [(500, 3)], "runs": 1, "budget_s": 1.0})
+    assert (peer["variant"], ours["variant"]) == ("anfis-toolbox", "fuzzyjax")
+    # the same 16-rule grid and the same LS: the same error before the first premise step
+    assert abs(ours["start_rmse"] / peer["start_rmse"] - 1) < 1e-3, (ours["start_rmse"], peer["start_rmse"])
+    assert ours["train_rmse"] < ours["start_rmse"] and ours["ratio"] == peer["wall_s"] / ours["wall_s"]
 
 
 def test_only_rejects_unknown_workload():
