@@ -298,8 +298,9 @@ def _scores(pred, y_test, test, level_masks):
     return overall, [summary(pred, y_test, test * sel[None]) for sel in level_masks]
 
 
-def _to_host(a) -> np.ndarray:
-    """NumPy copy of a (possibly multi-host) global array."""
+def to_host(a) -> np.ndarray:
+    """NumPy copy of a (possibly multi-host) global array: on several processes, gathered from all
+    of them (a collective: every process must call it)."""
     if getattr(a, "is_fully_addressable", True):
         return np.asarray(a)
     from jax.experimental import multihost_utils
@@ -371,4 +372,4 @@ def evaluate(
     out = dict(overall)
     for level, per in zip(level_values, per_level):
         out.update({f"level{int(level)}/{k}": v for k, v in per.items()})
-    return {k: _to_host(v)[:n] for k, v in out.items()}
+    return {k: to_host(v)[:n] for k, v in out.items()}

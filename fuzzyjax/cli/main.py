@@ -84,6 +84,12 @@ def _sweep(args: argparse.Namespace) -> int:
     from fuzzyjax.schema import load_config
 
     cfg = load_config(FewshotConfig, args.config, args.set)
+    if not args.distributed and (args.coordinator, args.num_processes, args.process_id) != (None, None, None):
+        raise ValueError("--coordinator, --num-processes and --process-id: only with --distributed")
+    if args.distributed:
+        from fuzzyjax.cli import distributed
+
+        distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     rows = run_fewshot(cfg, command=args.command_line)
     print(f"test RMSE per trial [N], mean ± std over {cfg.sweep.seeds} seeds; results in {cfg.sweep.output}")
     for name, (fr, mean, std) in aggregate(rows, "rmse").items():
@@ -92,7 +98,19 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _add_sweep(subparsers) -> None:
-    _command(subparsers, _sweep)
+    _command(subparsers, _sweep, _sweep_args)
+
+
+def _sweep_args(p) -> None:
+    _config_args(p)
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="one sweep over the devices of every process of a multi-process (multi-host) run; see docs/performance.md",
+    )
+    p.add_argument("--coordinator", metavar="HOST:PORT", help="with --distributed: process 0's address")
+    p.add_argument("--num-processes", type=int, metavar="N", help="with --distributed: the number of processes")
+    p.add_argument("--process-id", type=int, metavar="I", help="with --distributed: this process's rank, 0..N-1")
 
 
 def _compare(args: argparse.Namespace) -> int:

@@ -140,11 +140,11 @@ def _what_is_simulated(config: dict) -> dict:
     return {**config, "physics": {k: v for k, v in config.get("physics", {}).items() if k != "chunk_size"}}
 
 
-def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -> Trials:
+def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int, save: bool = True) -> Trials:
     """Trials at ``path``, or simulated from the pressing config ``simulate_config`` with ``seed``
-    and saved there when it does not exist. A file that records another simulation (its
-    metadata's config, or seed where recorded, differs) is a stale cache: simulated again, with a
-    warning. A file without a simulation record (measured data) is used as it is."""
+    and saved there (unless not ``save``) when it does not exist. A file that records another
+    simulation (its metadata's config, or seed where recorded, differs) is a stale cache: simulated
+    again, with a warning. A file without a simulation record (measured data) is used as it is."""
     from fuzzyjax.schema import load_config
     from fuzzyjax.sim import PressingConfig, simulate
 
@@ -160,8 +160,9 @@ def load_or_simulate(path: str | Path, simulate_config: str | Path, seed: int) -
             return cached
         log.warning("data.path: %s was simulated from another config or seed; simulating it again", path)
     trials = simulate(config, seed)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    trials.save(path)
+    if save:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        trials.save(path)
     return trials
 
 

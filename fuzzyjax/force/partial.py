@@ -12,6 +12,7 @@ the folder once its outputs are written; ``timing.json`` names the models it reu
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import logging
 import shutil
@@ -47,13 +48,16 @@ class Partial:
 
     def load(self, name: str) -> tuple[dict[str, np.ndarray], dict] | None:
         """``(arrays, meta)`` of model ``name`` from an earlier try of this run, ``None`` when there is
-        none, it is incomplete or it belongs to another config or data."""
+        none, it is incomplete or it belongs to another config or data. In a run of several
+        processes, process 0's files decide for all of them (every process must run the same
+        models, and only process 0 writes)."""
         meta_path, arrays_path = self.folder / f"{name}.json", self.folder / f"{name}.npz"
         try:
-            meta = json.loads(meta_path.read_text())
+            meta_bytes, arrays_bytes = _from_process_0(meta_path, arrays_path)
+            meta = json.loads(meta_bytes)
             if meta.get("fingerprint") != self.key:
                 return None
-            with np.load(arrays_path, allow_pickle=False) as f:
+            with np.load(io.BytesIO(arrays_bytes), allow_pickle=False) as f:
                 arrays = {k: f[k] for k in f.files}
         except (OSError, ValueError, KeyError):
             return None
@@ -71,3 +75,28 @@ class Partial:
     def clear(self) -> None:
         """Remove the folder: the run's outputs are written."""
         shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def _from_process_0(*paths: Path) -> list[bytes]:
+    """The bytes of ``paths`` as process 0 reads them, on every process (one process: read here).
+    Raises ``OSError`` on every process when process 0 cannot read one of them."""
+    import jax
+
+    if jax.process_count() == 1:
+        return [p.read_bytes() for p in paths]
+    from jax.experimental import multihost_utils
+
+    blobs = []
+    if jax.process_index() == 0:
+        try:
+            blobs = [p.read_bytes() for p in paths]
+        except OSError:
+            blobs = []
+    sizes = [len(b) for b in blobs] if blobs else [-1] * len(paths)
+    sizes = np.asarray(multihost_utils.broadcast_one_to_all(np.asarray(sizes, np.int64)))
+    if sizes[0] < 0:
+        raise OSError(f"process 0 has no complete {paths[0].parent}")
+    flat = np.frombuffer(b"".join(blobs), np.uint8) if blobs else np.zeros(int(sizes.sum()), np.uint8)
+    flat = np.asarray(multihost_utils.broadcast_one_to_all(flat)).tobytes()
+    ends = np.cumsum(sizes)
+    return [flat[int(e - n) : int(e)] for e, n in zip(ends, sizes)]

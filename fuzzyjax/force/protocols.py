@@ -42,12 +42,20 @@ CONDITIONS = ("clean", "robust")
 
 def _prepare(out: str, cfg, key: str = "output"):
     """The output folder ``out`` (config key ``key``), checked before any work, with the config in it, and the
-    data: ``(out_dir, trials, z, u, y)``."""
-    out_dir = check_writable(out, key, folder=True)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    trials = load_or_simulate(cfg.data.path, cfg.data.simulate, cfg.data.seed)
+    data: ``(out_dir, trials, z, u, y)``. Only the :func:`_writer` process touches the folder and saves data."""
+    out_dir = Path(out)
+    if _writer():
+        out_dir = check_writable(out, key, folder=True)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    trials = load_or_simulate(cfg.data.path, cfg.data.simulate, cfg.data.seed, save=_writer())
     return out_dir, trials, *dynamics_dataset(trials, cfg.data.premise)
+
+
+def _writer() -> bool:
+    """Whether this process writes a protocol's files: the only process, or process 0 of a
+    distributed run (every process computes, and gathers, the same results)."""
+    return jax.process_index() == 0
 
 
 def _partial(out_dir: Path, cfg, *arrays) -> Partial:
@@ -128,7 +136,8 @@ def run_fewshot(cfg: FewshotConfig, command: str | None = None) -> list[dict]:
                     devices=cfg.sweep.devices,
                 )
             timing[name] = time.perf_counter() - t0
-            store.save(name, res, {"seconds": timing[name], "chosen": chosen.get(name), "device": _device()})
+            if _writer():
+                store.save(name, res, {"seconds": timing[name], "chosen": chosen.get(name), "device": _device()})
         trial_errors[name] = res["rmse_trial"]
         logger.info("fewshot: %s: %d fits in %.1f s", name, len(grid), timing[name])
         for i, (f, s) in enumerate(grid):
@@ -145,9 +154,10 @@ def run_fewshot(cfg: FewshotConfig, command: str | None = None) -> list[dict]:
     timing["backend"] = jax.default_backend()
     points = [{"fraction": f, "seed": s} for f, s in grid]
     selection = _selection(chosen, points) if chosen else None
-    written = report.write_fewshot(out_dir, rows, timing, trial_errors, _presses(trials), selection)
-    _finish(out_dir, "fewshot", start, command, written)
-    store.clear()
+    if _writer():
+        written = report.write_fewshot(out_dir, rows, timing, trial_errors, _presses(trials), selection)
+        _finish(out_dir, "fewshot", start, command, written)
+        store.clear()
     return rows
 
 

@@ -34,7 +34,7 @@ from fuzzyjax.fit import initial_centres, stage_keys
 from fuzzyjax.force.config import ForceSelectConfig
 from fuzzyjax.force.data import validation_masks, validation_split
 from fuzzyjax.force.models import LINEAR_MODELS, ModelSpec
-from fuzzyjax.sweep import evaluate, fit_many, predict_many
+from fuzzyjax.sweep import evaluate, fit_many, predict_many, to_host
 
 logger = logging.getLogger(__name__)
 
@@ -171,7 +171,7 @@ def _cv_mse(
             batch_size=batch_size,
             devices=devices,
         )
-        part = np.asarray(predict_many(config, params, flat(z), flat(u), batch_size=batch_size, devices=devices))
+        part = to_host(predict_many(config, params, flat(z), flat(u), batch_size=batch_size, devices=devices))
         if pred is None:
             pred = np.zeros((len(held), *part.shape[1:]), part.dtype)
         pred[rows] = part
