@@ -372,10 +372,9 @@ def main(argv: list[str] | None = None) -> int:
     on disk, :mod:`fuzzyjax.cli.compile_cache`); returns the exit code."""
     args = build_parser().parse_args(argv)
     if argv is None:
-        from fuzzyjax.cli import compile_cache, interrupt
+        from fuzzyjax.cli import interrupt
 
         interrupt.exit_on_interrupt(args.command)
-        compile_cache.enable()
     from fuzzyjax.provenance import command_line
 
     # what run.json records: the command as typed, whether from a shell or from a script
@@ -385,6 +384,10 @@ def main(argv: list[str] | None = None) -> int:
         # left installed: the callbacks can arrive after main() has returned
         sys.unraisablehook = _hide_closed_event_loop
     try:
+        if argv is None:
+            from fuzzyjax.cli import compile_cache
+
+            compile_cache.enable()  # a bad settings file is one error line, as a bad config
         return args.run(args)
     except (ValueError, OSError) as e:
         if args.debug:
