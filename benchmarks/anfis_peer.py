@@ -66,6 +66,21 @@ def _rmse(pred, y) -> float:
     return float(np.sqrt(np.mean((np.asarray(pred, np.float64).ravel() - np.asarray(y, np.float64).ravel()) ** 2)))
 
 
+def _row(variant: str, n: int, epochs: int, epoch_s: float, **values) -> dict:
+    return new_row(
+        "hybrid",
+        variant,
+        n=n,
+        rules=N_MFS**N_INPUTS,
+        degree=1,
+        wall_s=epoch_s,
+        throughput=1 / epoch_s,
+        unit="epochs/s",
+        epochs=epochs,
+        **values,
+    )
+
+
 def hybrid(size: dict) -> Iterator[dict]:
     for n, epochs in size["hybrid"]:
         z, y = problems.tsk4(n, seed=0)
@@ -83,17 +98,12 @@ def _anfis_row(z, y, epochs: int) -> dict:
     wall = (time.perf_counter() - tic) / epochs
     losses = (model.training_history_ or {}).get("train") or [float("nan")]
 
-    row = new_row(
-        "hybrid",
+    row = _row(
         "anfis-toolbox",
-        n=len(y),
-        rules=N_MFS**N_INPUTS,
-        degree=1,
-        wall_s=wall,
+        len(y),
+        epochs,
+        wall,
         runs=1,
-        throughput=1 / wall,
-        unit="epochs/s",
-        epochs=epochs,
         start_rmse=float(np.sqrt(losses[0])),
         train_rmse=_rmse(model.predict(z.astype(np.float64)), y),
         note=f"anfis-toolbox {version('anfis-toolbox')}: gradient descent, rate 0.01; epoch time with its set-up",
@@ -113,21 +123,16 @@ def _fuzzyjax_row(z, y, epochs: int, anfis_epoch_s: float, runs: int, budget_s: 
     start = _rmse(predict_batch(state.params, zj, batch.u), y)
     # all epochs in one compiled loop, as fuzzyjax.fit trains
     train, compile_s = compile_aot(lambda s, b: run_epochs(s, b, epochs, cfg, ls), *specs((state, batch)))
-    total, _, final = repeat(lambda: train(state, batch), runs, budget_s)
+    total, runs, final = repeat(lambda: train(state, batch), runs, budget_s)
     assert final is not None
     wall = total / epochs
-    row = new_row(
-        "hybrid",
+    row = _row(
         "fuzzyjax",
-        n=len(y),
-        rules=N_MFS**N_INPUTS,
-        degree=1,
-        compile_s=compile_s,
-        wall_s=wall,
+        len(y),
+        epochs,
+        wall,
         runs=runs,
-        throughput=1 / wall,
-        unit="epochs/s",
-        epochs=epochs,
+        compile_s=compile_s,
         start_rmse=start,
         train_rmse=_rmse(predict_batch(final.params, zj, batch.u), y),
         ratio=anfis_epoch_s / wall,
