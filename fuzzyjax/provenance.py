@@ -61,9 +61,11 @@ def run_record(
     command: str | None = None,
     tables: list[str] | tuple[str, ...] = (),
     figures: dict[str, str] | None = None,
+    reused: dict[str, float] | None = None,
 ) -> dict:
     """The contents of ``run.json`` (module docstring) for a run that took ``wall_s`` seconds;
-    ``command`` defaults to :func:`command_line`."""
+    ``command`` defaults to :func:`command_line`; ``reused``: ``{model: seconds}`` of the models an
+    interrupted earlier try finished (``OUTPUT/partial/``), whose time ``wall_s`` leaves out."""
     import jax
 
     from fuzzyjax.version import __version__
@@ -85,6 +87,7 @@ def run_record(
         "wall_s": float(wall_s),
         "tables": list(tables),
         "figures": dict(figures or {}),
+        "reused_s": dict(reused or {}),
     }
 
 
@@ -122,9 +125,11 @@ def provenance_line(record: dict) -> str:
         device = f"{count} × {device}"
     if record.get("cpu_count"):
         device += f", {record['cpu_count']} CPU cores"
-    wall = float(record.get("wall_s", float("nan")))
-    wall_text = f"{wall / 60:.1f} min" if wall >= 120 else f"{wall:.0f} s"
+    duration = lambda t: f"{t / 60:.1f} min" if t >= 120 else f"{t:.0f} s"
+    wall_text = duration(float(record.get("wall_s", float("nan")))) + " wall"
+    if reused := record.get("reused_s"):
+        wall_text += f" (and {duration(sum(reused.values()))} in earlier tries: {', '.join(reused)})"
     return (
         f"*Run: fuzzyjax {record.get('fuzzyjax_version', '?')}, {source}, {date}, jax {record.get('jax_version', '?')} "
-        f"on {device}; {wall_text} wall; `{record.get('command', '?')}`.*"
+        f"on {device}; {wall_text}; `{record.get('command', '?')}`.*"
     )

@@ -232,6 +232,9 @@ def test_run_record_and_its_provenance_line(tmp_path):
     assert line.startswith("*Run: fuzzyjax ") and line.endswith("`fuzzyjax compare configs/compare.yaml`.*")
     assert "commit `0123456789`," in line and "2.5 min wall" in line and "\n" not in line
     assert "no git commit" in provenance.provenance_line(record | {"git_commit": None})
+    # a run that reused models of an interrupted try names them and their time beside its own
+    again = provenance.run_record("compare", 5.0, "c", [], {}, reused={"ts": 600.0, "pfmb": 1380.0})
+    assert "5 s wall (and 33.0 min in earlier tries: ts, pfmb);" in provenance.provenance_line(again)
     assert provenance.command_line(["/usr/bin/fuzzyjax", "compare", "a b.yaml"]) == "fuzzyjax compare 'a b.yaml'"
 
 
@@ -337,6 +340,28 @@ def test_report_cli_check_and_missing_results(tmp_path, capsys, monkeypatch):
     doc.write_text(DOC)
     assert cli.main(["report", str(doc)]) == 2
     assert "results/compare: no run.json, so no finished run; make them with" in capsys.readouterr().err
+
+
+def test_only_regenerates_the_blocks_of_the_folders_named(tmp_path, capsys, monkeypatch):
+    _results(tmp_path)
+    stale_fewshot = "<!-- table: results/fewshot/paired -->\nkept as it stands\n<!-- end table -->\n"
+    doc = tmp_path / "results.md"
+    doc.write_text(DOC + "\n" + stale_fewshot)
+    monkeypatch.chdir(tmp_path)
+    # results/fewshot is missing: without --only that is an error, with --only results/compare it is left alone
+    assert cli.main(["report", str(doc)]) == 2
+    capsys.readouterr()
+    assert cli.main(["report", str(doc), "--only", "results/compare"]) == 0
+    text = doc.read_text()
+    assert stale_fewshot in text and "old, hand-typed" not in text and provenance.provenance_line(RUN) in text
+    assert cli.main(["report", str(doc), "--check", "--only", "results/compare"]) == 0
+    capsys.readouterr()
+    assert cli.main(["report", str(doc), "--only", "results/other"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"fuzzyjax report: error: --only: {doc} has no table of results/other "
+        "(it has: results/compare, results/fewshot)"
+    )
+    assert doc.read_text() == text
 
 
 def test_malformed_markers_are_refused(tmp_path):

@@ -165,11 +165,12 @@ def _report(args: argparse.Namespace) -> int:
     fewshot, paired of the sweep; intervals; partner, held_out of partner; figures of any: links to its
     plots), headed by one provenance line from the folder's run.json. Missing results are an error naming the
     folder and the command that makes them. Running it twice changes nothing; --check changes nothing and
-    exits 1 when a block is stale.
+    exits 1 when a block is stale; --only FOLDER regenerates only that folder's blocks (after one protocol
+    ran again, the others' results need not be at hand).
     """
     from fuzzyjax.force.docs import update
 
-    changed = update(args.doc, root=args.root, check=args.check)
+    changed = update(args.doc, root=args.root, check=args.check, only=tuple(args.only))
     if args.check:
         if changed:
             print(f"fuzzyjax report: {args.doc}: stale: {', '.join(changed)}", file=sys.stderr)
@@ -185,6 +186,13 @@ def _report_args(p) -> None:
     p.add_argument("--check", action="store_true", help="change nothing; exit 1 when a block is stale")
     p.add_argument(
         "--root", type=Path, default=None, help="folder the markers' paths are relative to (default: the current one)"
+    )
+    p.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="FOLDER",
+        help="regenerate only the blocks of this results folder, e.g. results/fewshot (repeatable)",
     )
 
 

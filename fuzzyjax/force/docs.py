@@ -102,9 +102,12 @@ def render(ref: str, root: Path, doc_dir: Path) -> str:
     return f"{provenance_line(run)}\n\n{body}\n"
 
 
-def regenerate(text: str, root: Path, doc_dir: Path, source: str = "document") -> tuple[str, list[str]]:
-    """``text`` with every marked block rendered anew (:func:`render`) and the refs of the blocks
-    that changed. ``ValueError`` for a marker without its end before the next marker (``source:line``)."""
+def regenerate(
+    text: str, root: Path, doc_dir: Path, source: str = "document", only: tuple[str, ...] = ()
+) -> tuple[str, list[str]]:
+    """``text`` with every marked block rendered anew (:func:`render`), or only those of the results
+    folders ``only``, and the refs of the blocks that changed. ``ValueError`` for a marker without
+    its end before the next marker (``source:line``), and for a folder of ``only`` that no marker names."""
     blocks = list(_BLOCK.finditer(text))
     opened = [m.start() for m in _OPEN.finditer(text)]
     inside = {m.start("open") for m in blocks}
@@ -112,8 +115,15 @@ def regenerate(text: str, root: Path, doc_dir: Path, source: str = "document") -
         if start not in inside:
             line = text.count("\n", 0, start) + 1
             raise ValueError(f"{source}:{line}: table marker without its <!-- end table -->")
+    wanted = {Path(f) for f in only}
+    named = {Path(m.group("ref").rpartition("/")[0]) for m in blocks}
+    if wanted - named:
+        missing = ", ".join(sorted(str(f) for f in wanted - named))
+        raise ValueError(f"--only: {source} has no table of {missing} (it has: {', '.join(sorted(map(str, named)))})")
     changed, out, last = [], [], 0
     for m in blocks:
+        if wanted and Path(m.group("ref").rpartition("/")[0]) not in wanted:
+            continue  # left as it stands
         body = render(m.group("ref"), root, doc_dir)
         if body != m.group("body"):
             changed.append(m.group("ref"))
@@ -123,15 +133,16 @@ def regenerate(text: str, root: Path, doc_dir: Path, source: str = "document") -
     return "".join(out), changed
 
 
-def update(doc: Path, root: Path | None = None, check: bool = False) -> list[str]:
+def update(doc: Path, root: Path | None = None, check: bool = False, only: tuple[str, ...] = ()) -> list[str]:
     """Regenerate every marked block of the Markdown file ``doc`` in place (``check``: leave it as it
-    is); paths in the markers are relative to ``root`` (default: the working directory). Returns
-    the refs of the blocks that changed (with ``check``: that are stale)."""
+    is), or only the blocks of the results folders ``only``; paths in the markers are relative to
+    ``root`` (default: the working directory). Returns the refs of the blocks that changed (with
+    ``check``: that are stale)."""
     doc = Path(doc)
     if not doc.is_file():
         raise ValueError(f"{doc}: document not found")
     text = doc.read_text()
-    new, changed = regenerate(text, Path.cwd() if root is None else Path(root), doc.resolve().parent, str(doc))
+    new, changed = regenerate(text, Path.cwd() if root is None else Path(root), doc.resolve().parent, str(doc), only)
     if not check and new != text:
         doc.write_text(new)
     return changed

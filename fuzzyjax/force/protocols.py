@@ -83,8 +83,13 @@ def _presses(trials: Trials) -> Presses:
     return Presses(trials.depth_level, press_points(trials), size)
 
 
-def _finish(out_dir: Path, protocol: str, t0: float, command: str | None, written: report.Written) -> None:
-    write_run(out_dir, run_record(protocol, time.perf_counter() - t0, command, written.tables, written.figures))
+def _finish(
+    out_dir: Path, protocol: str, t0: float, command: str | None, written: report.Written, timing: dict | None = None
+) -> None:
+    """``run.json`` of a finished protocol; ``timing`` (``timing.json``'s) names the models it reused."""
+    reused = {name: timing[name] for name in (timing or {}).get("reused", {})}
+    record = run_record(protocol, time.perf_counter() - t0, command, written.tables, written.figures, reused)
+    write_run(out_dir, record)
 
 
 def run_fewshot(cfg: FewshotConfig, command: str | None = None) -> list[dict]:
@@ -156,7 +161,7 @@ def run_fewshot(cfg: FewshotConfig, command: str | None = None) -> list[dict]:
     selection = _selection(chosen, points) if chosen else None
     if _writer():
         written = report.write_fewshot(out_dir, rows, timing, trial_errors, _presses(trials), selection)
-        _finish(out_dir, "fewshot", start, command, written)
+        _finish(out_dir, "fewshot", start, command, written, timing)
         store.clear()
     return rows
 
@@ -229,7 +234,7 @@ def run_compare(cfg: CompareConfig, command: str | None = None) -> dict:
     written = report.write_compare(out_dir, results, timing, _presses(trials))
     if chosen:
         report.write_selection(out_dir, _selection(chosen, [{"seed": s} for s in range(cfg.seeds)]))
-    _finish(out_dir, "compare", start, command, written)
+    _finish(out_dir, "compare", start, command, written, timing)
     store.clear()
     return results
 
