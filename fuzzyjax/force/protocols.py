@@ -87,7 +87,8 @@ def _finish(
     out_dir: Path, protocol: str, t0: float, command: str | None, written: report.Written, timing: dict | None = None
 ) -> None:
     """``run.json`` of a finished protocol; ``timing`` (``timing.json``'s) names the models it reused."""
-    reused = {name: timing[name] for name in (timing or {}).get("reused", {})}
+    timing = timing or {}
+    reused = {name: timing[name] for name in timing.get("reused", {})}
     record = run_record(protocol, time.perf_counter() - t0, command, written.tables, written.figures, reused)
     write_run(out_dir, record)
 
