@@ -75,10 +75,19 @@ def reference(data_path, tmp_path_factory):
     return tmp / "reference"
 
 
+# the default run kills at one or two moments of each kind; all twelve run with -m slow
+FIRST = (0, 3, 5, 6, 9, 10)
+FIRST_AND_REST = [
+    pytest.param(FIRST, id="one-or-two-of-each-kind"),
+    pytest.param(tuple(i for i in range(12) if i not in FIRST), id="the-rest", marks=pytest.mark.slow),
+]
+
+
 @pytest.mark.timeout(600)
-def test_sigkill_at_any_moment_then_resume_ends_bit_identical(reference, cache, data_path, tmp_path, capsys):
-    survived = 0
-    for i, (when, delay) in enumerate(kill_points()):
+@pytest.mark.parametrize("chosen", FIRST_AND_REST)
+def test_sigkill_at_any_moment_then_resume_ends_bit_identical(reference, cache, data_path, tmp_path, capsys, chosen):
+    survived, points = 0, [kill_points()[i] for i in chosen]
+    for i, (when, delay) in zip(chosen, points):
         run = tmp_path / f"run{i}"
         config = _config(tmp_path, data_path, run)
         argv = [sys.executable, str(DRIVER), when, str(delay), "--", str(config)]
@@ -92,7 +101,7 @@ def test_sigkill_at_any_moment_then_resume_ends_bit_identical(reference, cache, 
         assert "Traceback" not in err, err
         assert_same_tree(load_model(run / "model")[0], load_model(reference / "model")[0])
         assert json.loads((run / "metrics.json").read_text()) == json.loads((reference / "metrics.json").read_text())
-    assert survived >= 10, f"only {survived} of {len(kill_points())} runs were killed before finishing"
+    assert survived >= len(points) - 1, f"only {survived} of {len(points)} runs were killed before finishing"
     assert len(list(cache.iterdir())) > 50  # the program cached what it compiled (fuzzyjax.cli.compile_cache)
 
 
