@@ -172,10 +172,10 @@ def _sim_row(config, n: int, chunk) -> dict:
     steps = round(config.trials.duration / config.physics.dt)
     traj, material = jax.tree.map(lambda a: a[:n], pressing.sample_trials(config, jax.random.key(0)))
     sim_ = pressing.make_simulator(config)
-    label = f"chunk {chunk}"
-    if chunk == "auto":
+    auto = chunk == "auto"
+    if auto:
         chunk = pressing.auto_chunk_size(sim_, n)
-        label = f"chunk auto = {chunk}"
+    label = f"chunk auto = {chunk}" if auto else f"chunk {chunk}"
 
     def run():
         return pressing.run_batched(sim_, traj, material, chunk_size=chunk)
@@ -200,7 +200,7 @@ def _sim_row(config, n: int, chunk) -> dict:
     )
     if jax.default_backend() == "gpu":
         set_target(row, ">=1e6 steps/s", row["throughput"] >= 1e6)
-        if n >= 8192 and label.startswith("chunk auto"):
+        if n >= 8192 and auto:
             set_target(row, ">=5e6 steps/s at 8192+ trials", row["throughput"] >= 5e6)
     return row
 

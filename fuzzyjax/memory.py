@@ -129,9 +129,3 @@ def sim_trial_bytes(data_bytes: int, n_samples: int, n_records: int = 4, itemsiz
     F/T and contact force) of ``s`` bytes.
     """
     return SIM_DATA_COPIES * data_bytes + itemsize * n_samples * n_records * 3
-
-
-def sim_chunk_size(trial_bytes: int, n_trials: int, free: int) -> int:
-    """Trials per simulation chunk: as many as fit in ``free`` bytes (at least 1, at most
-    ``n_trials``), evened out like :func:`batch_size` so that the chunks have one width."""
-    return batch_size(trial_bytes, n_trials, free)

@@ -105,10 +105,10 @@ def test_batch_size_is_evened_out_and_bounded():
     assert memory.batch_size(point_bytes=1, n_points=14, free=10**9) == 14
     assert memory.chunk_size(sample_bytes=10, n_samples=1000, n_parallel=4, free=400) == 10
     assert memory.chunk_size(sample_bytes=10, n_samples=1000, n_parallel=4, free=10**9) == 1000
-    # 100 trials of which 30 fit: 4 chunks of 25, not 3 of 30 and a padded one
-    assert memory.sim_chunk_size(trial_bytes=10, n_trials=100, free=300) == 25
-    assert memory.sim_chunk_size(trial_bytes=10, n_trials=100, free=5) == 1
-    assert memory.sim_chunk_size(trial_bytes=10, n_trials=100, free=10**9) == 100
+    # the simulator's chunks too: 100 trials of which 30 fit are 4 chunks of 25, not 3 of 30 and a padded one
+    assert memory.batch_size(point_bytes=10, n_points=100, free=300) == 25
+    assert memory.batch_size(point_bytes=10, n_points=100, free=5) == 1
+    assert memory.batch_size(point_bytes=10, n_points=100, free=10**9) == 100
 
 
 def test_free_bytes_from_device_stats_or_host_ram(monkeypatch):

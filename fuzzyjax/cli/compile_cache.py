@@ -51,7 +51,7 @@ def _from_settings_file() -> str:
 
 def cache_dir() -> Path | None:
     """The folder the program caches compiled programs in, or ``None`` when it is off."""
-    setting = (os.environ.get(ENV, "").strip() or _from_settings_file()).strip()
+    setting = os.environ.get(ENV, "").strip() or _from_settings_file().strip()
     if setting.lower() in OFF:
         return None
     if setting:

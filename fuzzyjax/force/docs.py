@@ -115,14 +115,15 @@ def regenerate(
         if start not in inside:
             line = text.count("\n", 0, start) + 1
             raise ValueError(f"{source}:{line}: table marker without its <!-- end table -->")
+    folder = lambda m: Path(m.group("ref").rpartition("/")[0])
     wanted = {Path(f) for f in only}
-    named = {Path(m.group("ref").rpartition("/")[0]) for m in blocks}
+    named = {folder(m) for m in blocks}
     if wanted - named:
         missing = ", ".join(sorted(str(f) for f in wanted - named))
         raise ValueError(f"--only: {source} has no table of {missing} (it has: {', '.join(sorted(map(str, named)))})")
     changed, out, last = [], [], 0
     for m in blocks:
-        if wanted and Path(m.group("ref").rpartition("/")[0]) not in wanted:
+        if wanted and folder(m) not in wanted:
             continue  # left as it stands
         body = render(m.group("ref"), root, doc_dir)
         if body != m.group("body"):

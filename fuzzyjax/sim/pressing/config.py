@@ -29,7 +29,7 @@ class PhysicsConfig(Config):
     dt: float = bounded(0.001, 0.0, 0.01, lo_open=True, doc="physics time step [s]")
     sample_dt: float = bounded(0.01, 0.0, 1.0, lo_open=True, doc="stored sample time ΔT [s]")
     solver_iterations: int = bounded(8, 1, 100, doc="Newton iterations per step")
-    # trials per compiled call; "auto": as many as fit the device's free memory (fuzzyjax.memory.sim_chunk_size)
+    # trials per compiled call; "auto": as many as fit the device's free memory (fuzzyjax.sim.pressing.auto_chunk_size)
     chunk_size: int | Literal["auto"] = "auto"
 
     def validate(self) -> None:

@@ -255,7 +255,7 @@ def run_batched(
     """Run all trials through ``sim.batched`` in chunks of equal size (one compilation).
 
     ``chunk_size`` (default: the config's ``physics.chunk_size``) trials per chunk; ``"auto"``: as
-    many as fit the free memory of the local devices (:func:`fuzzyjax.memory.sim_chunk_size`).
+    many as fit the free memory of the local devices (:func:`auto_chunk_size`).
     Each chunk is split over the local devices when its size allows; the last one is padded
     (:func:`fuzzyjax.sim.batching.run_in_chunks`).  Returns NumPy arrays of shape (trials, T, 3).
     """
@@ -266,10 +266,11 @@ def run_batched(
 
 
 def auto_chunk_size(sim: Simulator, n_trials: int) -> int:
-    """Trials per chunk of ``sim.batched`` that fit the free memory of the local devices together."""
+    """Trials per chunk of ``sim.batched`` that fit the free memory of the local devices together,
+    evened out over the chunks (:func:`fuzzyjax.memory.batch_size`)."""
     devices = jax.local_devices()
     free = memory.free_bytes(devices[0], sharing=len(devices)) * len(devices)
-    return memory.sim_chunk_size(sim.trial_bytes, n_trials, free)
+    return memory.batch_size(sim.trial_bytes, n_trials, free)
 
 
 def simulate(config, key: jax.Array | int = 0, *, simulator: Simulator | None = None) -> Trials:
