@@ -1,4 +1,4 @@
-# configs/partner.yaml with the jaws colliding with the block (docs/partner.md, "Jaw–block collisions").
+# configs/partner_full.yaml with the jaws colliding with the block (docs/partner.md, "Jaw–block collisions").
 # Scene, operators, tracker and partner defaults are in fuzzyjax/partner/config.py and fuzzyjax/sim/peg_transfer/.
 scene:
   jaw_collisions: true    # the jaws collide with the block (MJX capsule–box contacts)

@@ -7,10 +7,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import yaml
 from conftest import EXPERIMENT_LSTSQ
 
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig
-from fuzzyjax.partner import measures, report
+from fuzzyjax.force.docs import TABLES
+from fuzzyjax.partner import measures, report, study, tables
 from fuzzyjax.partner.config import OperatorsConfig, PartnerConfig
 from fuzzyjax.partner.policy import (
     demonstrations,
@@ -24,7 +26,7 @@ from fuzzyjax.partner.policy import (
 )
 from fuzzyjax.partner.protocol import run_partner
 from fuzzyjax.partner.report import HEADLINE, write_partner
-from fuzzyjax.schema import from_dict
+from fuzzyjax.schema import from_dict, to_dict
 from fuzzyjax.sim.peg_transfer import Record, SceneConfig, make_rollout, make_scene
 from fuzzyjax.sim.peg_transfer.operators import LEFT_PHASES, StyleConfig
 from fuzzyjax.stats import paired_difference
@@ -222,6 +224,28 @@ def test_statistics_over_seeds_match_their_definitions():
     np.testing.assert_allclose(alloc["per_seed"], 1 - np.array(ratio))
 
 
+def test_tables_show_the_summary_numbers():
+    rng = np.random.default_rng(1)
+    seeds = [
+        {"alone": _fake_seed(rng, 0.0), "it2pfmbl": _fake_seed(rng, 0.5), "pfmb": _fake_seed(rng, 0.3)}
+        for _ in range(3)
+    ]
+    phase = report._plain(report.phase_summary([{"test": s} for s in seeds], "test", ("it2pfmbl", "pfmb")))
+    text = tables.conditions_markdown(phase, "c", 27.0)
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in text.splitlines() if line.startswith("| ")}
+    assert set(rows) == {"condition", "---", "alone", "it2pfmbl", "pfmb"}
+    # the operator-effort column: the mean over seeds of the per-seed means, then its bootstrap interval
+    effort = np.mean([s["it2pfmbl"]["operator_effort_s"].mean() for s in seeds])
+    col = [c for _, c, *_ in tables.COLUMNS].index("operator effort [s]") + 1
+    assert rows["it2pfmbl"][col].startswith(f"{effort:.1f} [")
+    paired = tables.paired_markdown(phase)
+    line = next(x for x in paired.splitlines() if x.startswith("| it2pfmbl vs alone | success |"))
+    a = np.concatenate([s["it2pfmbl"]["success"] for s in seeds])
+    b = np.concatenate([s["alone"]["success"] for s in seeds])
+    assert f"only a {int(np.sum(a & ~b))}, only b {int(np.sum(~a & b))}" in line
+    assert any(x.startswith("| it2pfmbl vs pfmb | jaw chatter |") for x in paired.splitlines())
+
+
 def test_demonstrations_cross_pair_the_operators(scene):
     """Pair (A, B) puts A's style on the left hand and B's on the right (a stub runner returns
     the styles it was given instead of running the scene)."""
@@ -256,6 +280,13 @@ def test_config_errors_name_the_key():
         from_dict(PartnerConfig, {"tuning": {"grip_bands": [[0.05, 0.7]]}})
     with pytest.raises(ValueError, match=r"^operators\.d\.handover_drift"):
         from_dict(PartnerConfig, {"operators": {"d": {"handover_drift": -0.01}}})
+    with pytest.raises(ValueError, match=r"^perception\.block_noise: must be >= 0"):
+        from_dict(PartnerConfig, {"perception": {"block_noise": -0.001}})
+    with pytest.raises(ValueError, match=r"^perception\.latency: must be a whole number of control steps"):
+        from_dict(PartnerConfig, {"perception": {"latency": 0.05}})
+    with pytest.raises(ValueError, match=r"^demos_per_operator: must be >= 2"):
+        from_dict(PartnerConfig, {"demos_per_operator": 0})
+    assert from_dict(PartnerConfig, {"perception": {"latency": 0.12}}).perception.delay_steps(0.04) == 3
 
 
 def test_fit_partner_refuses_unknown_model():
@@ -288,9 +319,31 @@ def test_tiny_end_to_end(tiny_run, tmp_path):
     assert set(measures.MEASURES) <= set(rows) and {"ci_low", "boot_high"} <= set(rows["operator_effort_s"])
     assert set(summary["validation"]["vs_alone"]["it2pfmbl"]["mcnemar"]) == {"success", "within_limit"}
     assert all(p.stat().st_size > 0 for p in files["plots"])
+    run = json.loads(files["run"].read_text())
+    assert run["tables"] == list(TABLES["partner"]) and all(
+        (tmp_path / "tables" / f"{t}.md").is_file() for t in run["tables"]
+    )
     rr = pytest.importorskip("rerun")
     entities = {c.entity_path for c in rr.chunk.RrdReader(files["recording"]).stream()}
     assert {"/episodes/0/right/position", "/episodes/0/theta/left", "/episodes/0/block/path"} <= entities
+
+
+@pytest.mark.slow
+def test_tiny_study_runs_and_reads_back(tmp_path, monkeypatch):
+    base = tmp_path / "base.yaml"
+    base.write_text(yaml.safe_dump(to_dict(TINY)))
+    # an axis that changes no shape: the points share the programs compiled for tiny_run
+    cfg = study.StudyConfig(
+        base=str(base), set=("seeds=[0]",), grid=("time_limit_s=[20.0, 27.0]",), output=str(tmp_path / "s")
+    )
+    first = study.run_study(cfg)
+    assert [p for p, _ in first["points"]] == [{"time_limit_s": 20.0}, {"time_limit_s": 27.0}]
+    run = json.loads(first["files"]["run"].read_text())
+    assert run["protocol"] == "partner_study" and run["tables"] == ["study", "study_paired"]
+    # a second try runs nothing: every point is read back from its folder
+    monkeypatch.setattr("fuzzyjax.partner.protocol.run_partner", lambda config: pytest.fail("ran a finished point"))
+    again = study.run_study(cfg)
+    assert [s for _, s in again["points"]] == [s for _, s in first["points"]]
 
 
 @pytest.mark.slow

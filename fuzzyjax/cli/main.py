@@ -162,11 +162,11 @@ def _report(args: argparse.Namespace) -> int:
 
     Regenerate, inside DOC, every block between a marker line `<!-- table: FOLDER/NAME -->` and
     `<!-- end table -->`: table NAME of the results folder FOLDER (summary, paired, axes, depth of compare;
-    fewshot, paired of the sweep; intervals; partner, held_out of partner; figures of any: links to its
-    plots), headed by one provenance line from the folder's run.json. Missing results are an error naming the
-    folder and the command that makes them. Running it twice changes nothing; --check changes nothing and
-    exits 1 when a block is stale; --only FOLDER regenerates only that folder's blocks (after one protocol
-    ran again, the others' results need not be at hand).
+    fewshot, paired of the sweep; intervals; test, paired, validation, tuning, trajectory of partner; study,
+    study_paired of study; figures of any: links to its plots), headed by one provenance line from the folder's
+    run.json. Missing results are an error naming the folder and the command that makes them. Running it twice
+    changes nothing; --check changes nothing and exits 1 when a block is stale; --only FOLDER regenerates only
+    that folder's blocks (after one protocol ran again, the others' results need not be at hand).
     """
     from fuzzyjax.force.docs import update
 
@@ -324,6 +324,28 @@ def _add_partner(subparsers) -> None:
     _command(subparsers, _partner)
 
 
+def _study(args: argparse.Namespace) -> int:
+    """A grid of shared-control protocol runs (the IT2 study).
+
+    One partner protocol per combination of the grid's config values (demonstrations, perception noise,
+    footprint, ...), each in its own folder; points finished by an earlier try are read back. Write study.csv,
+    the tables in tables/, study.png and run.json.
+    """
+    from fuzzyjax.outputs import check_writable
+    from fuzzyjax.partner.study import StudyConfig, run_study
+    from fuzzyjax.schema import load_config
+
+    cfg = load_config(StudyConfig, args.config, args.set)
+    check_writable(cfg.output, "output", folder=True)
+    files = run_study(cfg, command=args.command_line)["files"]
+    print(f"wrote {files['csv']} and {files['plot']}", file=sys.stderr)
+    return 0
+
+
+def _add_study(subparsers) -> None:
+    _command(subparsers, _study)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fuzzyjax", description="IT2 polynomial fuzzy models in JAX.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -337,6 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare(subparsers)
     _add_intervals(subparsers)
     _add_partner(subparsers)
+    _add_study(subparsers)
     _add_report(subparsers)
     return parser
 

@@ -31,7 +31,8 @@ TABLES = {
     "fewshot": ("fewshot", "paired"),
     "compare": ("summary", "paired", "axes", "depth"),
     "intervals": ("intervals",),
-    "partner": (),  # its measures are in summary.json (docs/partner.md)
+    "partner": ("test", "paired", "validation", "tuning", "trajectory"),
+    "partner_study": ("study", "study_paired"),
 }
 #: The command that makes each protocol's results, its default output folder and the key of that folder.
 COMMANDS = {
@@ -39,6 +40,7 @@ COMMANDS = {
     "compare": ("fuzzyjax compare configs/compare.yaml", "results/compare", "output"),
     "intervals": ("fuzzyjax intervals configs/intervals.yaml", "results/intervals", "output"),
     "partner": ("fuzzyjax partner configs/partner.yaml", "results/partner", "output"),
+    "partner_study": ("fuzzyjax study configs/partner_study.yaml", "results/partner_study", "output"),
 }
 _OPEN = re.compile(r"<!-- table: (?P<ref>\S+) -->")
 _BLOCK = re.compile(r"(?P<open><!-- table: (?P<ref>\S+) -->\n)(?P<body>.*?)(?P<close><!-- end table -->)", re.S)
@@ -58,7 +60,7 @@ def make_command(folder: str, name: str) -> str:
     """The command line that writes ``folder``'s results (table ``name``), as far as it can be told."""
     protocol = _protocol_of(folder, name)
     if protocol is None:
-        return f"fuzzyjax sweep|compare|intervals|partner CONFIG --set output={folder}"
+        return f"fuzzyjax sweep|compare|intervals|partner|study CONFIG --set output={folder}"
     command, default, key = COMMANDS[protocol]
     return command if Path(folder) == Path(default) else f"{command} --set {key}={folder}"
 

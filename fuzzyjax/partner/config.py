@@ -135,6 +135,13 @@ class PartnerConfig(Config):
         ]
         for ok, name, msg in checks:
             check(ok, name, f"{msg}, got {getattr(self, name)!r}")
+        steps = self.perception.latency / c.control_dt
+        check(
+            abs(steps - round(steps)) < 1e-6,
+            "perception.latency",
+            f"must be a whole number of control steps (scene.control_dt {c.control_dt} s), "
+            f"got {self.perception.latency}",
+        )
         for i, (lo, hi) in enumerate(self.tuning.grip_bands):
             check(
                 c.theta_closed < lo < hi < c.theta_open,

@@ -341,13 +341,24 @@ def split_demos(who: np.ndarray, holdout_fraction: float, seed: int) -> tuple[np
 
 def fit_partner(x, v, theta, mask, name: str, config: FitConfig, seed: int) -> PartnerModels:
     """Fit ``h_mt`` (on ``x``) and ``h_ga`` (on ``x[..., :GRIP_FEATURES]``) of model ``name`` on
-    the masked demonstration steps: ``x (E, T, 8)``, ``v (E, T, 3)``, ``theta (E, T)``."""
+    the masked demonstration steps: ``x (E, T, 8)``, ``v (E, T, 3)``, ``theta (E, T)``.
+
+    Every step of an episode with any masked step enters the fits, those outside the mask with
+    weight 0: the masked count changes from seed to seed, the episodes' shape does not, so the fits
+    of every seed share one compilation (an unmasked shape compiled anew each time, about 10 s
+    for each of the two fits on a 2-core CPU)."""
     config = family_config(name, config)
-    z = x[mask]
+    episodes = np.asarray(mask).any(axis=1)
+    z = x[episodes].reshape(-1, x.shape[-1])
+    w = np.asarray(mask)[episodes].reshape(-1).astype(np.float32)
     zg = z[:, :GRIP_FEATURES]
-    motion = fit(z, v[mask], np.asarray(signal(jnp.asarray(z))), config=config, key=seed)
-    gripper = fit(zg, theta[mask][:, None], np.asarray(signal(jnp.asarray(zg))), config=config, key=seed + 1)
-    return PartnerModels(motion, gripper, jnp.asarray(z.min(axis=0)), jnp.asarray(z.max(axis=0)))
+    motion = fit(
+        z, v[episodes].reshape(-1, v.shape[-1]), np.asarray(signal(jnp.asarray(z))), config=config, weights=w, key=seed
+    )
+    grip = theta[episodes].reshape(-1, 1)
+    gripper = fit(zg, grip, np.asarray(signal(jnp.asarray(zg))), config=config, weights=w, key=seed + 1)
+    seen = z[w > 0]
+    return PartnerModels(motion, gripper, jnp.asarray(seen.min(axis=0)), jnp.asarray(seen.max(axis=0)))
 
 
 _act_episodes = jax.jit(jax.vmap(jax.vmap(act, in_axes=(None, 0)), in_axes=(None, 0)))

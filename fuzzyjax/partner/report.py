@@ -29,7 +29,8 @@ import numpy as np
 
 from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.measures import DEFINITIONS, MEASURES
-from fuzzyjax.provenance import run_record, write_run
+from fuzzyjax.partner.tables import partner_tables
+from fuzzyjax.provenance import run_record, write_run, write_tables
 from fuzzyjax.schema import to_dict
 from fuzzyjax.stats import mcnemar, paired_difference
 
@@ -179,10 +180,10 @@ def summary(run: dict, config: PartnerConfig) -> dict:
     return out
 
 
-def write_summary(path: Path, run: dict, config: PartnerConfig) -> Path:
+def write_summary(path: Path, content: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
-    partial.write_text(json.dumps(summary(run, config), indent=2, allow_nan=False))
+    partial.write_text(json.dumps(content, indent=2, allow_nan=False))
     os.replace(partial, path)
     return path
 
@@ -272,12 +273,14 @@ def write_recording(path: Path, record, dt: float, n: int) -> Path:
 
 
 def write_partner(out_dir: Path, run: dict, config: PartnerConfig, command: str | None = None) -> dict:
-    """Write ``summary.json``, the plots, ``episodes.rrd`` and last ``run.json`` (``command``: the
-    command line it records, default ``sys.argv``; :mod:`fuzzyjax.provenance`) under ``out_dir``;
-    their paths."""
+    """Write ``summary.json``, its tables (``tables/``, :mod:`fuzzyjax.partner.tables`), the plots,
+    ``episodes.rrd`` and last ``run.json`` (``command``: the command line it records, default
+    ``sys.argv``; :mod:`fuzzyjax.provenance`) under ``out_dir``; their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     first = run["seeds"][0]
-    files: dict[str, Path | list[Path]] = {"summary": write_summary(out_dir / "summary.json", run, config)}
+    content = summary(run, config)
+    files: dict[str, Path | list[Path]] = {"summary": write_summary(out_dir / "summary.json", content)}
+    tables = write_tables(out_dir, partner_tables(content))
     plots = plot_figure4(out_dir, first, config)
     files["plots"] = plots
     if config.record_episodes:
@@ -288,5 +291,5 @@ def write_partner(out_dir: Path, run: dict, config: PartnerConfig, command: str 
             config.record_episodes,
         )
     figures = {p.name: p.stem.replace("_", " ") for p in plots}
-    files["run"] = write_run(out_dir, run_record("partner", run["wall_s"], command, (), figures))
+    files["run"] = write_run(out_dir, run_record("partner", run["wall_s"], command, tables, figures))
     return files
