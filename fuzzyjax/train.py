@@ -96,8 +96,11 @@ def make_optimizer(cfg: FinetuneConfig, params: Params) -> optax.GradientTransfo
 
 def loss(params: Params, z, u, y, w, cfg: FinetuneConfig) -> jax.Array:
     """Weighted mean loss over samples and outputs, residuals in units of the output scale."""
-    pred = predict_batch(params, z, u)
-    r = (pred - y) / params.scaler.y_scale[None]
+    return _loss_of(predict_batch(params, z, u), y, w, params.scaler.y_scale, cfg)
+
+
+def _loss_of(pred, y, w, y_scale, cfg: FinetuneConfig) -> jax.Array:
+    r = (pred - y) / y_scale[None]
     per = 0.5 * jnp.square(r) if cfg.loss == "mse" else optax.losses.huber_loss(r, delta=cfg.huber_delta)
     return jnp.sum(w[:, None] * per) / (jnp.sum(w) * y.shape[1] + 1e-12)
 
@@ -121,11 +124,21 @@ def solve_consequents(params: Params, batch: Batch, ls: LstsqConfig) -> jax.Arra
         raise ValueError(
             "Batch.penalty: the hybrid method needs the consequent penalty (fuzzyjax.fit.coefficient_penalty)"
         )
+    return _solve_and_predict(params, batch, ls)[0]
+
+
+def _solve_and_predict(params: Params, batch: Batch, ls: LstsqConfig) -> tuple[jax.Array, jax.Array]:
+    """:func:`solve_consequents`'s ``theta*`` and the ``(N, m)`` output the type reduction's
+    weights give with it, from one evaluation of the firing. That output is the model's own for
+    every type reduction but ``"km"``, whose weights move with the consequents."""
     z_std, u_std = standardise(params, batch.z, batch.u)
     feats = jax.vmap(consequent_features, in_axes=(0, 0, None))(z_std, u_std, params.degree)
     firing = jax.vmap(rule_weights_one, in_axes=(None, 0, 0))(params, z_std, u_std)
     firing = firing[..., 0] if firing.shape[-1] == 1 else firing
-    return lstsq.fit_consequents(feats, batch.y / params.scaler.y_scale[None], firing, batch.train_w, batch.penalty, ls)
+    theta = lstsq.fit_consequents(
+        feats, batch.y / params.scaler.y_scale[None], firing, batch.train_w, batch.penalty, ls
+    )
+    return theta, lstsq.consequent_output(feats, firing, theta) * params.scaler.y_scale[None]
 
 
 def envelope_exact(cfg: FinetuneConfig, ls: LstsqConfig) -> bool:
@@ -257,7 +270,14 @@ def _hybrid_step(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: Lstsq
     # optax types params as nests of arrays, dicts and sequences; a registered dataclass is a pytree too
     updates, opt_state = opt.update(g, state.opt_state, state.params)  # pyright: ignore[reportArgumentType]
     params = cast(Params, optax.apply_updates(state.params, updates))  # pyright: ignore[reportArgumentType]
-    return dataclasses.replace(params, theta=solve_consequents(params, batch, ls)), opt_state, value
+    theta, pred = _solve_and_predict(params, batch, ls)
+    params = dataclasses.replace(params, theta=theta)
+    if params.type_reduction == "km":
+        return params, opt_state, value, _val_loss(params, batch, cfg)
+    # early stopping's loss from the firing the LS just used: every row's output is at hand, so
+    # the stopping rows need no gather (their weights are zero elsewhere)
+    w = stopping_weights(batch.train_w, batch.val_w)
+    return params, opt_state, value, _loss_of(pred, batch.y, w, params.scaler.y_scale, cfg)
 
 
 def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig) -> TrainState:
@@ -277,8 +297,9 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig
         return (cast(Params, optax.apply_updates(params, updates)), opt_state), value
 
     n = batch.z.shape[0]
+    val = None
     if cfg.method == "hybrid":
-        params, opt_state, train_loss = _hybrid_step(state, batch, cfg, ls)
+        params, opt_state, train_loss, val = _hybrid_step(state, batch, cfg, ls)
     elif cfg.method == "lm":
         params, opt_state, train_loss = _lm_step(state, batch, cfg, ls)
     elif cfg.batch_size is None:
@@ -292,7 +313,7 @@ def _epoch(state: TrainState, batch: Batch, cfg: FinetuneConfig, ls: LstsqConfig
         (params, opt_state), values = jax.lax.scan(step, (state.params, state.opt_state), idx)
         train_loss = values.mean()
 
-    val = _val_loss(params, batch, cfg)
+    val = _val_loss(params, batch, cfg) if val is None else val
     improved = val < state.best_val
     pick = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(improved, a, b), new, old)
     return TrainState(

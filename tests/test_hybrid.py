@@ -12,7 +12,7 @@ from fuzzyjax import ClusteringConfig, FinetuneConfig, FitConfig, LstsqConfig, M
 from fuzzyjax.fit import Penalty, coefficient_penalty, fit_rules, initial_centres
 from fuzzyjax.model import rule_weights_one, standardise
 from fuzzyjax.polynomial import consequent_features
-from fuzzyjax.train import Batch, lm_residuals, projected_objective, solve_consequents
+from fuzzyjax.train import Batch, init_state, lm_residuals, loss, projected_objective, run_epochs, solve_consequents
 
 
 def _problem(n=240, seed=0):
@@ -111,6 +111,24 @@ def test_solved_consequents_are_the_numpy_least_squares_optimum(x64, reduction):
     # and the model with them predicts X @ theta: the weights are the ones the reduction mixes with
     pred = np.asarray(fuzzyjax.predict(dataclasses.replace(params, theta=jnp.asarray(theta)), z))[:, 0]
     np.testing.assert_allclose(pred, X @ ref * float(params.scaler.y_scale[0]), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("reduction", ["b_weighted", "nie_tan", "km"])
+@pytest.mark.parametrize("gathered", [False, True], ids=["all-rows", "stop-rows"])
+def test_hybrid_epoch_records_the_stopping_loss_of_its_result(x64, reduction, gathered):
+    """The stopping loss a hybrid epoch records (from the LS's own firing, or for KM evaluated
+    anew) is the plain loss of the parameters it ends with, on the validation rows."""
+    z, y = _problem(200)
+    ls = LstsqConfig(mode="global", huber_delta=None, ridge=1e-5, degree_penalty=0.0)
+    params = _ls_params(z, y, ls, n_rules=3, reduction=reduction)
+    val = np.arange(len(y)) % 5 == 0
+    batch = _batch(params, z, y, ls)._replace(train_w=jnp.asarray(~val, float), val_w=jnp.asarray(val, float))
+    if gathered:
+        batch = batch._replace(stop_rows=jnp.asarray(np.concatenate([np.nonzero(val)[0], [len(y)] * 3])))
+    cfg = FinetuneConfig(method="hybrid", epochs=3, val_fraction=0.0)
+    state = run_epochs(init_state(params, batch, jax.random.key(0), cfg, ls), batch, 1, cfg, ls)
+    want = loss(state.params, batch.z, batch.u, batch.y, batch.val_w, cfg)
+    np.testing.assert_allclose(float(state.history[0, 1]), float(want), rtol=1e-10)
 
 
 def test_hybrid_fit_reaches_the_exact_optimum_of_a_linear_problem(x64):
