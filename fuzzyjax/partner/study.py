@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from fuzzyjax.partner.config import PartnerConfig
-from fuzzyjax.partner.tables import interval_cell, number, table_row
+from fuzzyjax.partner.tables import interval_cell, markdown_table, number
 from fuzzyjax.provenance import RUN_FILE, run_record, write_run, write_tables
 from fuzzyjax.schema import Config, ConfigError, apply_overrides, check, from_dict, load_yaml, to_dict
 
@@ -171,14 +171,13 @@ def study_markdown(done: list[tuple[dict, dict]]) -> str:
     """Per point and condition: operator C's completion within the limit and effort, and D's
     completion within the limit (the validation operator, on which a point would be chosen)."""
     keys = list(done[0][0])
-    lines = [
+    caption = (
         "Per grid point and condition: mean over seeds of the per-seed share of episodes completed within the "
         "limit (%) and of the operator's effort (s), with 95 % percentile-bootstrap intervals over seeds; C is "
-        "the test operator, D the validation operator.",
-        "",
-        table_row([*keys, "condition", "C within limit", "C effort [s]", "D within limit", "D effort [s]"]),
-        table_row(["---"] * (len(keys) + 5)),
-    ]
+        "the test operator, D the validation operator."
+    )
+    head = [*keys, "condition", "C within limit", "C effort [s]", "D within limit", "D effort [s]"]
+    rows: list[list[str]] = []
     for point, summary in done:
         for condition, c in summary["test"]["conditions"].items():
             d = summary["validation"]["conditions"][condition]
@@ -188,8 +187,8 @@ def study_markdown(done: list[tuple[dict, dict]]) -> str:
                 number(d["within_limit"]["mean"], 0, 100.0) + interval_cell(d["within_limit"], 0, 100.0),
                 number(d["operator_effort_s"]["mean"], 1) + interval_cell(d["operator_effort_s"], 1),
             ]
-            lines.append(table_row([*map(_short, point.values()), condition, *cells]))
-    return "\n".join(lines) + "\n"
+            rows.append([*map(_short, point.values()), condition, *cells])
+    return markdown_table(caption, head, rows)
 
 
 def paired_markdown(done: list[tuple[dict, dict]]) -> str:
@@ -197,14 +196,13 @@ def paired_markdown(done: list[tuple[dict, dict]]) -> str:
     (test operator C): McNemar's exact test of completion within the limit and the paired
     difference of the operator's effort."""
     keys = list(done[0][0])
-    lines = [
+    caption = (
         "Test operator C, per grid point: the first model (a) against each other condition (b) on the same "
         "episodes. Completion within the limit: episodes only a / only b completed, McNemar's exact p. "
-        "Operator effort: mean difference a − b of the per-seed means [95 % bootstrap CI], Wilcoxon p.",
-        "",
-        table_row([*keys, "a vs b", "within limit: only a / only b", "McNemar p", "effort a − b [s]", "Wilcoxon p"]),
-        table_row(["---"] * (len(keys) + 5)),
-    ]
+        "Operator effort: mean difference a − b of the per-seed means [95 % bootstrap CI], Wilcoxon p."
+    )
+    head = [*keys, "a vs b", "within limit: only a / only b", "McNemar p", "effort a − b [s]", "Wilcoxon p"]
+    rows: list[list[str]] = []
     for point, summary in done:
         test = summary["test"]
         first = summary["partner_model"]
@@ -218,8 +216,8 @@ def paired_markdown(done: list[tuple[dict, dict]]) -> str:
             effort = "–" if d is None else number(d["mean_diff"], 1) + interval_cell(d, 1)
             p = "–" if d is None else number(d["p"], 3)
             cells = [f"{first} vs {other}", f"{t['a_only']} / {t['b_only']}", number(t["p"], 3), effort, p]
-            lines.append(table_row([*map(_short, point.values()), *cells]))
-    return "\n".join(lines) + "\n"
+            rows.append([*map(_short, point.values()), *cells])
+    return markdown_table(caption, head, rows)
 
 
 def plot_study(path: Path, done: list[tuple[dict, dict]]) -> Path:

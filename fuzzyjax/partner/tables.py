@@ -44,6 +44,12 @@ def table_row(cells) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def markdown_table(caption: str, header: list[str], rows: list[list[str]]) -> str:
+    """``caption``, a blank line and the table of ``header`` and ``rows``."""
+    lines = [caption, "", table_row(header), table_row(["---"] * len(header)), *map(table_row, rows)]
+    return "\n".join(lines) + "\n"
+
+
 def conditions_markdown(phase: dict, operator: str, time_limit_s: float) -> str:
     """Every condition of ``phase`` (``summary["test"]`` or ``["validation"]``): per measure the
     mean over seeds of the per-seed means with its 95 % bootstrap interval (success and
@@ -51,22 +57,21 @@ def conditions_markdown(phase: dict, operator: str, time_limit_s: float) -> str:
     conditions = phase["conditions"]
     first = next(iter(conditions.values()))
     seeds, episodes = first["success"]["n_seeds"], first["success"]["n_episodes"]
-    lines = [
+    caption = (
         f"Operator {operator.upper()}, {seeds} seeds, {episodes} episodes per condition: mean over seeds of the "
         f"per-seed means (effective time: of the per-seed medians) with its 95 % percentile-bootstrap interval over "
         f"seeds; success and completion within {time_limit_s:g} s in % of the episodes, failures counted as not "
-        f"completed.",
-        "",
-        table_row(["condition", *(c[1] for c in COLUMNS)]),
-        table_row(["---"] * (len(COLUMNS) + 1)),
-    ]
+        f"completed."
+    )
+    head = ["condition", *(c[1] for c in COLUMNS)]
+    rows: list[list[str]] = []
     for name, measures in conditions.items():
         cells = [name]
         for key, _, scale, digits in COLUMNS:
             m = measures[key]["median"] if key == "effective_time_s" else measures[key]
             cells.append(number(m["mean"], digits, scale) + interval_cell(m, digits, scale))
-        lines.append(table_row(cells))
-    return "\n".join(lines) + "\n"
+        rows.append(cells)
+    return markdown_table(caption, head, rows)
 
 
 def paired_markdown(phase: dict) -> str:
@@ -75,14 +80,13 @@ def paired_markdown(phase: dict) -> str:
     episodes), and the paired difference of the per-seed means of the other measures."""
     comparisons = {f"{m} vs alone": c for m, c in phase["vs_alone"].items()}
     comparisons.update({k.replace("_vs_", " vs "): c for k, c in phase["between"].items()})
-    lines = [
+    caption = (
         "Paired by episode and seed (a − b; negative: a lower). Success and completion within the limit: "
         "episodes only a / only b achieved, McNemar's exact p. The other measures: mean difference of the "
-        "per-seed means with its 95 % t and percentile-bootstrap intervals and the Wilcoxon signed-rank p.",
-        "",
-        table_row(["a vs b", "measure", "a", "b", "difference", "95 % t CI", "95 % bootstrap CI", "p"]),
-        table_row(["---"] * 8),
-    ]
+        "per-seed means with its 95 % t and percentile-bootstrap intervals and the Wilcoxon signed-rank p."
+    )
+    head = ["a vs b", "measure", "a", "b", "difference", "95 % t CI", "95 % bootstrap CI", "p"]
+    rows: list[list[str]] = []
     for label, comp in comparisons.items():
         for key, header, scale, digits in COLUMNS:
             if key in _PERCENT:
@@ -107,19 +111,18 @@ def paired_markdown(phase: dict) -> str:
                     interval_cell(d, digits, scale).strip(),
                     number(d["p"], 3),
                 ]
-            lines.append(table_row([label, header, *cells]))
-    return "\n".join(lines) + "\n"
+            rows.append([label, header, *cells])
+    return markdown_table(caption, head, rows)
 
 
 def tuning_markdown(tuning: list[dict]) -> str:
     """Per seed and model the candidates scored on operator D and the one chosen."""
-    lines = [
+    caption = (
         "Candidates per seed and model, scored on the validation operator D (share of episodes completed within "
-        "the limit, then the mean effective time); the chosen one in bold.",
-        "",
-        table_row(["seed", "model", "rules", "grip band [rad]", "D within limit", "D mean effective time [s]"]),
-        table_row(["---"] * 6),
-    ]
+        "the limit, then the mean effective time); the chosen one in bold."
+    )
+    head = ["seed", "model", "rules", "grip band [rad]", "D within limit", "D mean effective time [s]"]
+    rows: list[list[str]] = []
     for entry in tuning:
         for model, table in entry.items():
             if model == "seed":
@@ -132,24 +135,23 @@ def tuning_markdown(tuning: list[dict]) -> str:
                     number(c["within_limit"], 0, 100.0) + " %",
                     number(c["mean_effective_s"], 1),
                 ]
-                lines.append(table_row([str(entry["seed"]), model, *map(mark, cells)]))
-    return "\n".join(lines) + "\n"
+                rows.append([str(entry["seed"]), model, *map(mark, cells)])
+    return markdown_table(caption, head, rows)
 
 
 def trajectory_markdown(trajectory: dict) -> str:
     """Per model the held-out demonstrations' errors (teacher forcing), mean over seeds with its
     95 % bootstrap interval, beside the RMS of the demonstrated velocity."""
-    lines = [
+    caption = (
         "Held-out demonstrations, the models' commands on the demonstrated observations: norm over the axes of "
         "the per-axis RMSE, mean over seeds with its 95 % bootstrap interval; a partner that stands still has "
-        "the velocity error of the demonstrated velocity's RMS.",
-        "",
-        table_row(["model", "position RMSE [mm]", "velocity RMSE [mm/s]", "velocity RMS [mm/s]", "jaw RMSE [rad]"]),
-        table_row(["---"] * 5),
-    ]
+        "the velocity error of the demonstrated velocity's RMS."
+    )
+    head = ["model", "position RMSE [mm]", "velocity RMSE [mm/s]", "velocity RMS [mm/s]", "jaw RMSE [rad]"]
+    rows: list[list[str]] = []
     for model, t in trajectory.items():
-        lines.append(table_row([model, *(number(t[k]["mean"], d) + interval_cell(t[k], d) for k, d in _TRAJECTORY)]))
-    return "\n".join(lines) + "\n"
+        rows.append([model, *(number(t[k]["mean"], d) + interval_cell(t[k], d) for k, d in _TRAJECTORY)])
+    return markdown_table(caption, head, rows)
 
 
 def partner_tables(summary: dict) -> dict[str, str]:
