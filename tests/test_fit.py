@@ -154,7 +154,9 @@ def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
 )
 def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
     """``stop_rows`` = the sweep's count of early-stopping rows gives the same fine-tuning as the
-    loss over all rows (float64: the same sums up to rounding); one row fewer drops a row."""
+    loss over all rows (float64: the same sums up to rounding); one row fewer drops a row. The
+    gradient method, as the sweeps fine-tune: the hybrid reads its stopping loss off the rows its
+    LS has evaluated anyway, all of them."""
     from fuzzyjax.fit import stage_keys
     from fuzzyjax.sweep import _stop_counts
 
@@ -167,7 +169,9 @@ def test_gathered_early_stopping_rows_equal_all_rows(x64, case):
         vw = jnp.where(w > 0, 0.0, jnp.asarray(rng.uniform(size=400) < 0.3, jnp.float64))
     cfg = FitConfig(
         clustering=ClusteringConfig(n_rules=3),
-        finetune=FinetuneConfig(epochs=15, patience=4, val_fraction=0.0 if case == "training loss" else 0.2),
+        finetune=FinetuneConfig(
+            method="gradient", epochs=15, patience=4, val_fraction=0.0 if case == "training loss" else 0.2
+        ),
     )
     key = jax.random.key(4)
     count = int(_stop_counts(w[None], vw[None], key[None], cfg)[0])
