@@ -236,6 +236,7 @@ def _two_rule_truth():
     return z, y, cfg
 
 
+@pytest.mark.slow
 def test_lm_recovers_a_known_model_where_adam_does_not(x64):
     z, y, cfg = _two_rule_truth()
     losses = {}

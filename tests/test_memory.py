@@ -147,6 +147,7 @@ def test_chunked_predictions_and_metrics_equal_unchunked(sweep3):
     )
 
 
+@pytest.mark.slow
 def test_auto_batch_size_equals_one_and_all(sweep3, monkeypatch, caplog):
     spec, z, u, y, levels, masks, keys = sweep3
     args = (spec, z, u, y, y, masks, keys, levels)

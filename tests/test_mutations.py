@@ -127,6 +127,7 @@ CONFIG_MUTATIONS = st.lists(
 )
 
 
+@pytest.mark.slow
 @settings(SETTINGS, max_examples=30)  # about half of them train (3 s each)
 @given(mutations=CONFIG_MUTATIONS)
 def test_mutated_configs_run_or_fail_in_one_line(base, mutations):

@@ -75,6 +75,7 @@ def test_selection_recovers_degree_and_rule_count():
     assert best < 0.01 and all(c["cv_mse"] > 10 * best for c in info.selection.candidates if c["cv_mse"] != best)
 
 
+@pytest.mark.slow
 def test_candidate_epochs_are_read_off_fits_that_a_separate_fit_reproduces():
     """The selection scores training lengths from one fit read off at each epoch: every read-off
     equals a separate fit_rules run for exactly that many epochs (so the refit of the winner is

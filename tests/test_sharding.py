@@ -67,6 +67,7 @@ def test_two_devices_are_visible():
     assert point_mesh(1) is None
 
 
+@pytest.mark.slow
 def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
     spec, z, u, y, levels, masks, keys = sweep3  # P = 3 on 2 devices: one padded point
     one = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2, devices=1)
@@ -76,6 +77,7 @@ def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
     assert_same(two, evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2))  # default: all devices
 
 
+@pytest.mark.slow
 def test_fit_many_outputs_are_sharded_over_points(sweep3):
     spec, z, u, y, _, masks, keys = sweep3
     trials, t, _ = z.shape

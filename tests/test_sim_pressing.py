@@ -243,6 +243,7 @@ def hereditary_integral(t, f_static, terms):
     return weights @ np.diff(f_static)
 
 
+@pytest.mark.slow
 def test_relaxation_ramp_and_hold(relaxed_sim, config):
     """Press in 0.3 s and hold 1.4 s (no damping): the measured normal force follows the
     hereditary integral of the static law over the hold within 0.01 N + 0.2 % of the peak, and
@@ -293,6 +294,7 @@ def test_deterministic_from_seed(dataset, config, sim):
     assert not np.allclose(other.x, dataset.x)
 
 
+@pytest.mark.slow
 def test_chunking_gives_same_trials(dataset, config, sim):
     traj, mat = pressing.sample_trials(config, jax.random.split(jax.random.key(7))[0])
     whole = pressing.run_batched(sim, traj, mat)
