@@ -35,9 +35,9 @@ class Batch(NamedTuple):
     ``stop_rows (V,)``: optional indices of every row with a nonzero :func:`stopping_weights`
     (padded with ``N``); early stopping's loss then runs over these ``V`` rows instead of all
     ``N`` (the same loss: only zero-weight rows are left out). The hybrid method, whose LS
-    evaluates every row anyway, takes that loss from its LS pass instead (except for ``"km"``). ``penalty (P*q,)``: the ridge of
-    each consequent coefficient (:func:`fuzzyjax.fit.coefficient_penalty`); ``None``: no
-    penalty (method ``"gradient"`` only).
+    evaluates every row anyway, takes that loss from its LS pass instead (except for ``"km"``).
+    ``penalty (P*q,)``: the ridge of each consequent coefficient
+    (:func:`fuzzyjax.fit.coefficient_penalty`); ``None``: no penalty (method ``"gradient"`` only).
     """
 
     z: jax.Array
