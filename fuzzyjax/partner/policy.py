@@ -348,9 +348,10 @@ def fit_partner(x, v, theta, mask, name: str, config: FitConfig, seed: int) -> P
     of every seed share one compilation (an unmasked shape compiled anew each time, about 10 s
     for each of the two fits on a 2-core CPU)."""
     config = family_config(name, config)
-    episodes = np.asarray(mask).any(axis=1)
+    mask = np.asarray(mask)
+    episodes = mask.any(axis=1)
     z = x[episodes].reshape(-1, x.shape[-1])
-    w = np.asarray(mask)[episodes].reshape(-1).astype(np.float32)
+    w = mask[episodes].reshape(-1).astype(np.float32)
     zg = z[:, :GRIP_FEATURES]
     motion = fit(
         z, v[episodes].reshape(-1, v.shape[-1]), np.asarray(signal(jnp.asarray(z))), config=config, weights=w, key=seed

@@ -33,8 +33,8 @@ from fuzzyjax.schema import Config, ConfigError, apply_overrides, check, from_di
 logger = logging.getLogger(__name__)
 
 SUMMARY = "summary.json"
-# the per-condition measures a study row keeps: (summary key, column, statistic)
-_MEASURES = (("within_limit", "mean"), ("success", "mean"), ("operator_effort_s", "mean"), ("handover_wait_s", "mean"))
+# the per-condition measures a study row keeps (each its mean over seeds and bootstrap interval)
+_MEASURES = ("within_limit", "success", "operator_effort_s", "handover_wait_s")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,8 +146,8 @@ def rows(done: list[tuple[dict, dict]]) -> list[dict[str, Any]]:
         for phase in ("test", "validation"):
             for condition, m in summary[phase]["conditions"].items():
                 row = {**point, "phase": phase, "condition": condition}
-                for key, stat in _MEASURES:
-                    row[key] = m[key][stat]
+                for key in _MEASURES:
+                    row[key] = m[key]["mean"]
                     row[f"{key}_low"], row[f"{key}_high"] = m[key]["boot_low"], m[key]["boot_high"]
                 row["effective_time_s_median"] = m["effective_time_s"]["pooled_median"]
                 row["n_episodes"], row["n_seeds"] = m["success"]["n_episodes"], m["success"]["n_seeds"]
