@@ -157,18 +157,19 @@ def robust_lstsq(X, y, w, *, ridge: float | jax.Array = 1e-6, huber_delta: float
     or ``iters=0`` gives plain weighted ridge least squares. ``delta`` is in units of the robust residual scale
     (1.345 gives 95 % efficiency under Gaussian noise). Returns ``theta: (K,)``.
     """
-    theta = ridge_solve(X, y, w, ridge)
-    if huber_delta is None:
-        return theta
+    if huber_delta is None or iters == 0:
+        return ridge_solve(X, y, w, ridge)
 
-    def step(theta, _):
+    def step(theta, first):
         r = y - jnp.matmul(X, theta, precision=jax.lax.Precision.HIGHEST)
         scale = _MAD_TO_SIGMA * weighted_median(jnp.abs(r), w)
         # a perfect fit (scale 0) must not divide by zero: fall back to a tiny scale
         scale = jnp.maximum(scale, jnp.finfo(X.dtype).eps * (1.0 + jnp.max(jnp.abs(y))))
-        return ridge_solve(X, y, w * huber_weights(r, scale, huber_delta), ridge), None
+        # the first pass is the plain fit: one ridge_solve in the program, not one before the loop as well
+        robust = jnp.where(first, 1.0, huber_weights(r, scale, huber_delta))
+        return ridge_solve(X, y, w * robust, ridge), None
 
-    theta, _ = jax.lax.scan(step, theta, None, length=iters)
+    theta, _ = jax.lax.scan(step, jnp.zeros(X.shape[1:], X.dtype), jnp.arange(iters + 1) == 0)
     return theta
 
 
