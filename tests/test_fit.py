@@ -94,7 +94,8 @@ def test_defaults_identify_a_nonlinear_spring_damper():
     assert nrmse(fuzzyjax.predict(params, z[~tr], u[~tr]), force[~tr]) < 0.05
 
 
-@pytest.mark.parametrize("type_reduction", ["b_weighted", "km"])
+# km (16 s) with -m slow: a km training epoch is checked by default in tests/test_hybrid.py
+@pytest.mark.parametrize("type_reduction", ["b_weighted", pytest.param("km", marks=pytest.mark.slow)])
 def test_finetuning_improves_or_keeps_validation_error(type_reduction):
     """Also through the batched Karnik–Mendel reducer (its custom JVP inside the training loss)."""
     x, y = smooth_problem(800, 3)
@@ -137,8 +138,9 @@ def test_vmap_over_weights_and_keys_equals_separate_fits(type_reduction):
     batched, _ = jax.vmap(core, in_axes=(None, None, None, 0, None, None, 0))(
         z, yy, u, W, jnp.zeros(400), centres0, keys
     )
+    single_fit = jax.jit(core)  # one program for the three fits
     for i in range(3):
-        single, _ = core(z, yy, u, W[i], jnp.zeros(400), centres0, keys[i])
+        single, _ = single_fit(z, yy, u, W[i], jnp.zeros(400), centres0, keys[i])
         for a, b in zip(jax.tree_util.tree_leaves(single), jax.tree_util.tree_leaves(batched)):
             np.testing.assert_allclose(a, b[i], rtol=2e-3, atol=2e-4)
 
@@ -271,7 +273,8 @@ def _smooth_problem():
 SCALE_CONFIG = FitConfig(clustering=ClusteringConfig(n_rules=3), finetune=FinetuneConfig(epochs=20))
 
 
-@pytest.mark.parametrize("scale", [1e20, 1e30])
+# 1e30 (20 s) with -m slow: the same overflow-free statistics as 1e20
+@pytest.mark.parametrize("scale", [1e20, pytest.param(1e30, marks=pytest.mark.slow)])
 def test_a_huge_unit_fits_the_same_model(scale):
     """Targets or premises in another unit give the same model in that unit: the scaler's
     statistics are computed without squaring values whose squares overflow float32."""

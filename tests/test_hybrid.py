@@ -113,8 +113,19 @@ def test_solved_consequents_are_the_numpy_least_squares_optimum(x64, reduction):
     np.testing.assert_allclose(pred, X @ ref * float(params.scaler.y_scale[0]), rtol=1e-6, atol=1e-9)
 
 
-@pytest.mark.parametrize("reduction", ["b_weighted", "nie_tan", "km"])
-@pytest.mark.parametrize("gathered", [False, True], ids=["all-rows", "stop-rows"])
+# every reduction by default, each with all rows or with gathered stopping rows; the two other
+# pairings of b_weighted and km (about 12 s each) with -m slow
+@pytest.mark.parametrize(
+    ("reduction", "gathered"),
+    [
+        pytest.param("b_weighted", False, id="all-rows-b_weighted"),
+        pytest.param("b_weighted", True, id="stop-rows-b_weighted", marks=pytest.mark.slow),
+        pytest.param("nie_tan", False, id="all-rows-nie_tan"),
+        pytest.param("nie_tan", True, id="stop-rows-nie_tan"),
+        pytest.param("km", False, id="all-rows-km", marks=pytest.mark.slow),
+        pytest.param("km", True, id="stop-rows-km"),
+    ],
+)
 def test_hybrid_epoch_records_the_stopping_loss_of_its_result(x64, reduction, gathered):
     """The stopping loss a hybrid epoch records (from the LS's own firing, or for KM evaluated
     anew) is the plain loss of the parameters it ends with, on the validation rows."""

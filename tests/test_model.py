@@ -175,7 +175,8 @@ def test_km_predict_batched_equals_per_sample():
     """``predict`` runs KM once over the batch; ``predict_one`` per sample (the partner's path)."""
     p = random_params(jax.random.key(17), tr="km")
     z, u = sample_inputs(jax.random.key(18), n=300, scale=2.0)
-    per_sample = np.stack([model.predict_one(p, z[i], u[i]) for i in range(0, 300, 37)])
+    one = jax.jit(model.predict_one)  # one program for every sample (eager KM loops compile per call)
+    per_sample = np.stack([one(p, z[i], u[i]) for i in range(0, 300, 37)])
     np.testing.assert_allclose(model.predict(p, z, u)[::37], per_sample, rtol=1e-5, atol=1e-6)
     lo, hi = model.predict_interval(p, z, u)
     np.testing.assert_allclose(model.predict(p, z, u), 0.5 * (lo + hi), rtol=1e-6, atol=1e-6)

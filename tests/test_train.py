@@ -88,6 +88,7 @@ def test_vmap_over_keys_matches_loop(problem):
     cfg = FinetuneConfig(method="gradient", epochs=15, batch_size=150)
     keys = jax.random.split(jax.random.key(5), 3)
     batched = jax.vmap(lambda k: finetune(params, batch, k, cfg))(keys)
+    single_fit = jax.jit(lambda k: finetune(params, batch, k, cfg))  # one program for the three keys
     for i in range(3):
-        single = finetune(params, batch, keys[i], cfg)
+        single = single_fit(keys[i])
         np.testing.assert_allclose(batched.best_params.theta[i], single.best_params.theta, rtol=1e-4, atol=1e-5)
