@@ -1,7 +1,7 @@
 """Robust, ridge-regularised weighted least squares for the rule consequents.
 
-Jacobi-scaled normal equations with a ridge penalty, factored by a floored-pivot Cholesky in plain ``jnp``
-(:func:`floored_cholesky`, no LAPACK kernel), so rank deficiency, rounding or too few samples give a regularised
+Jacobi-scaled normal equations with a ridge penalty, inverted by floored-pivot Gauss-Jordan elimination in plain
+``jnp`` (:func:`floored_inverse`, no LAPACK kernel), so rank deficiency, rounding or too few samples give a regularised
 answer, never NaN; Huber robustness by IRLS with the residual scale from the weighted median absolute residual.
 """
 
@@ -20,42 +20,31 @@ def _mm(a, b):
     return jnp.matmul(a, b, precision=jax.lax.Precision.HIGHEST)
 
 
-def floored_cholesky(S: jax.Array, floor: jax.Array) -> jax.Array:
-    """Lower Cholesky factor ``L: (K, K)`` of a symmetric ``S: (K, K)``, every pivot floored.
+def floored_inverse(S: jax.Array, floor: jax.Array) -> jax.Array:
+    """``(S + E)^{-1}: (K, K)`` of a symmetric ``S: (K, K)``, ``E >= 0`` diagonal from floored pivots.
 
-    A ``lax.fori_loop`` over the columns in plain ``jnp``, not ``jnp.linalg.cholesky``, whose batched LAPACK
-    kernels deadlock XLA:CPU with forced host devices (``docs/performance.md``). Pivots are
-    ``p_j^2 = max(rest_jj, floor, max_i rest_ij^2 / beta^2)``, ``beta^2 = max(diag S)`` (Gill, Murray & Wright's
-    modified Cholesky; the floor alone lets an indefinite Schur complement grow until it overflows), so
-    ``L L^T = S + E`` with ``E >= 0`` diagonal, zero for a positive definite ``S`` whose pivots stay above
-    ``floor``; never NaN.
+    Symmetric Gauss-Jordan elimination (Goodnight's sweep operator, 1979): a ``lax.fori_loop`` over the columns
+    in plain ``jnp``, not ``jnp.linalg``, whose batched LAPACK kernels deadlock XLA:CPU with forced host devices
+    (``docs/performance.md``); one pass gives the inverse, where a Cholesky factor needs a second to be inverted.
+    Before column ``j`` is swept the unswept block is the Schur complement of the columns before it, so its pivots
+    are a Cholesky factorisation's squared pivots, floored as in Gill, Murray & Wright's modified Cholesky:
+    ``d_j = max(rest_jj, floor, max_i rest_ij^2 / beta^2)``, ``beta^2 = max(diag S)`` (the floor alone lets an
+    indefinite Schur complement grow until it overflows). ``E`` is zero for a positive definite ``S`` whose
+    pivots stay above ``floor``; never NaN.
     """
     k = S.shape[-1]
     rows = jnp.arange(k)
     beta2 = jnp.max(jnp.diag(S))
 
-    def column(j, carry):
-        rest, L = carry  # rest: the Schur complement of the first j columns (zero outside j:, j:)
-        below = jnp.where(rows > j, rest[:, j], 0.0)
-        pivot = jnp.sqrt(jnp.maximum(jnp.maximum(rest[j, j], floor), jnp.max(jnp.square(below)) / beta2))
-        col = (below / pivot).at[j].set(pivot)
-        return rest - col[:, None] * col[None, :], L.at[:, j].set(col)
+    def sweep(j, A):  # A: -(swept block)^{-1}, its products with the rest, and the Schur complement
+        below = jnp.where(rows > j, A[:, j], 0.0)
+        d = jnp.maximum(jnp.maximum(A[j, j], floor), jnp.max(jnp.square(below)) / beta2)
+        col = jnp.where(rows == j, 0.0, A[:, j])
+        A = A - col[:, None] * (col[None, :] / d)
+        A = A.at[j].set(col / d).at[:, j].set(col / d)
+        return A.at[j, j].set(-1.0 / d)
 
-    _, L = jax.lax.fori_loop(0, k, column, (S, jnp.zeros_like(S)))
-    return L
-
-
-def lower_inverse(L: jax.Array) -> jax.Array:
-    """``L^{-1}`` of a lower-triangular ``L: (K, K)`` with a positive diagonal, by forward
-    substitution row by row (``K`` steps, no LAPACK ``trsm``; see :func:`floored_cholesky`)."""
-    k = L.shape[-1]
-    eye = jnp.eye(k, dtype=L.dtype)
-
-    def row(i, inv):
-        below = jnp.where(jnp.arange(k) < i, L[i], 0.0)  # L[i, :i]
-        return inv.at[i].set((eye[i] - _mm(below, inv)) / L[i, i])
-
-    return jax.lax.fori_loop(0, k, row, jnp.zeros_like(L))
+    return -jax.lax.fori_loop(0, k, sweep, S)
 
 
 def weighted_gram(X: jax.Array, w: jax.Array, chunk: int) -> jax.Array:
@@ -85,7 +74,7 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge, refine: int = 2
 
     The penalty is absolute, not relative to column norms, so a regressor that barely varies in the training
     data gets a small coefficient rather than one that explodes off the training distribution. The Jacobi-scaled
-    normal equations are factored by :func:`floored_cholesky` (pivot floor ``eps * K * max(diag) + tiny``, also
+    normal equations are inverted by :func:`floored_inverse` (pivot floor ``eps * K * max(diag) + tiny``, also
     the least scaled ridge), then ``refine`` refinement steps from ``X`` itself remove the floor's perturbation
     wherever the system is not singular to working precision; never NaN.
 
@@ -102,12 +91,12 @@ def ridge_solve(X: jax.Array, y: jax.Array, w: jax.Array, ridge, refine: int = 2
     scaled = A / (d[:, None] * d[None, :])
     floor = jnp.finfo(X.dtype).eps * X.shape[1] * jnp.max(jnp.diag(scaled)) + jnp.finfo(X.dtype).tiny
     # the penalty in scaled coordinates, (K,), at least the rounding floor: a smaller ridge cannot
-    # be resolved at this precision, and below it refinement diverges (the floored factor is
-    # then further from S than S is from singular)
+    # be resolved at this precision, and below it refinement diverges (the floored inverse is of a
+    # matrix further from S than S is from singular)
     pen = jnp.maximum(lam / jnp.square(d), floor)
     S = scaled + jnp.diag(pen)
-    L_inv = lower_inverse(floored_cholesky(S, floor))
-    solve = lambda b: _mm(L_inv.T, _mm(L_inv, b))  # S^{-1} b = L^{-T} (L^{-1} b)
+    S_inv = floored_inverse(S, floor)
+    solve = lambda b: _mm(S_inv, b)
     # (X / d)^T W r = (X^T (w r)) / d and (X / d) theta_s = X (theta_s / d): (N,) temporaries
     scaled_gradient = lambda r: _mm(X.T, w * r) / d
     theta_s = solve(scaled_gradient(y))

@@ -16,6 +16,27 @@ def test_ridge_solve_matches_numpy_lstsq_noiseless(x64):
     np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-10)
 
 
+def test_floored_inverse_is_numpys_inverse_of_a_positive_definite_matrix(x64):
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(80, 30))
+    S = X.T @ X
+    got = np.asarray(lstsq.floored_inverse(jnp.asarray(S), 1e-12))
+    np.testing.assert_allclose(got, np.linalg.inv(S), rtol=1e-9, atol=1e-12 * np.abs(np.linalg.inv(S)).max())
+
+
+def test_floored_inverse_of_an_indefinite_matrix_inverts_s_plus_a_nonnegative_diagonal(x64):
+    """Gill, Murray & Wright's modification: the result is (S + E)^{-1}, E >= 0 diagonal, finite."""
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(20, 12))
+    S = X.T @ X - 15.0 * np.eye(12)  # some eigenvalues negative
+    assert np.linalg.eigvalsh(S).min() < 0
+    got = np.asarray(lstsq.floored_inverse(jnp.asarray(S), 1.0))  # pivots of at least 1: S + E well conditioned
+    E = np.linalg.inv(got) - S
+    np.testing.assert_allclose(E - np.diag(np.diag(E)), 0.0, atol=1e-8 * np.abs(S).max())
+    assert np.all(np.diag(E) >= -1e-8) and np.diag(E).max() > 0
+    assert np.linalg.eigvalsh(S + np.diag(np.diag(E))).min() > 0
+
+
 def test_weighted_matches_numpy_on_sqrt_weighted_rows(x64):
     rng = np.random.default_rng(1)
     X, y, w = rng.normal(size=(100, 5)), rng.normal(size=100), rng.uniform(0, 3, 100)
