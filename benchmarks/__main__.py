@@ -1,6 +1,6 @@
 """Speed benchmarks of fuzzyjax against a NumPy, a pyit2fls and an anfis-toolbox reference, in one run.
 
-    python -m benchmarks [--size tiny|small|full] [--only inference,km,lstsq,epoch,hybrid,sweep,sim,fit]
+    python -m benchmarks [--size tiny|small|full] [--only inference,km,lstsq,epoch,hybrid,sweep,sim,fit,compile]
                          [--out results/bench/<backend>.csv] [--profile DIR]
 
 Prints one table row per workload and size as it finishes (progress on stderr) and writes all
@@ -21,7 +21,7 @@ import platform
 import sys
 import time
 
-WORKLOADS = ("inference", "km", "lstsq", "epoch", "hybrid", "sweep", "sim", "fit")
+WORKLOADS = ("inference", "km", "lstsq", "epoch", "hybrid", "sweep", "sim", "fit", "compile")
 
 
 def parse_args(argv):
@@ -73,6 +73,7 @@ def main(argv=None) -> list[dict]:
         "sweep": end_to_end.sweep,
         "sim": end_to_end.sim,
         "fit": end_to_end.fit,
+        "compile": end_to_end.compile_fit,
     }
     out = args.out or f"results/bench/{jax.default_backend()}_{args.size}.csv"
     print(header(args.size), flush=True)

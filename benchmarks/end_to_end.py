@@ -27,6 +27,10 @@ fit    ``fuzzyjax.fit(z, y, key=0)`` on ``sin(x0) cos(x1)`` with 2 % noise
        once (it is long); its ``wall_s`` is that call minus its compile time, ``ratio`` that over
        the default fit's ``wall_s`` (target: at most 5); the note has the first-call ratio and
        ``info.selection.seconds`` alone. ``tiny`` caps every fit at 20 epochs (a smoke test).
+compile the program of one sweep point's fit (:func:`fuzzyjax.fit.fit_point`) per model, with the
+       fixed settings of ``configs/fewshot.yaml`` on N random samples of the pressing data's shapes
+       (9 premises, 3 axes), traced, lowered and compiled ahead of time: ``compile_s`` and ``wall_s``
+       are those seconds, the note the program's StableHLO lines (before XLA's optimisation).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import jax
 import numpy as np
 
 from benchmarks import problems
-from benchmarks.measure import CompileTime, PeakMemory
+from benchmarks.measure import CompileTime, PeakMemory, specs
 from benchmarks.table import new_row, set_target
 from fuzzyjax.config import FinetuneConfig, FitConfig, LstsqConfig, SelectConfig
 
@@ -311,3 +315,38 @@ def fit(size: dict) -> Iterator[dict]:
     )
     set_target(row, "<=5x one fit", row["ratio"] <= 5)
     yield row
+
+
+def compile_fit(size: dict) -> Iterator[dict]:
+    from fuzzyjax.fit import fit_point
+    from fuzzyjax.force.config import FewshotConfig
+    from fuzzyjax.force.models import model_spec
+    from fuzzyjax.schema import load_config
+
+    n, models = size["compile"]
+    cfg = load_config(FewshotConfig, ROOT / "configs" / "fewshot.yaml")
+    rng = np.random.default_rng(0)
+    z, y = rng.normal(size=(n, 9)).astype(np.float32), rng.normal(size=(n, 3)).astype(np.float32)
+    w = np.ones(n, np.float32)
+    for name in models:
+        spec = model_spec(name, cfg.fit)
+        u = rng.normal(size=(n, len(spec.columns(3)))).astype(np.float32)
+        args = specs((z, y, u, w, np.zeros_like(w), jax.random.key(0)))
+        point = functools.partial(fit_point, config=spec.config)
+        tic = time.perf_counter()
+        lowered = jax.jit(point).lower(*args)
+        lines = lowered.as_text().count("\n")
+        lowered.compile()
+        seconds = time.perf_counter() - tic
+        yield new_row(
+            "compile",
+            name,
+            n=n,
+            rules=spec.config.clustering.n_rules,
+            degree=spec.config.model.degree,
+            compile_s=seconds,
+            wall_s=seconds,
+            throughput=1 / seconds,
+            unit="programs/s",
+            note=f"fit_point of configs/fewshot.yaml's fixed settings; {lines} StableHLO lines",
+        )

@@ -68,6 +68,7 @@ SIZES = {
         "sim_trials": [3],
         "hybrid": [(500, 3)],  # (samples, epochs) of the anfis-toolbox peer
         "fit": {"n": 300, "epochs": 20},
+        "compile": (200, ["ts"]),
         "runs": 3,
         "budget_s": 10.0,
     },
@@ -85,6 +86,7 @@ SIZES = {
         "sim_trials": [150],
         "hybrid": [(500, 50)],
         "fit": {"n": 2000, "epochs": None},
+        "compile": (2000, ["ts", "pfmb", "it2pfmbl"]),
         "runs": 3,
         "budget_s": 60.0,
     },
@@ -102,6 +104,7 @@ SIZES = {
         "sim_trials": [150, 1024, 8192, 16384],
         "hybrid": [(500, 100), (50_000, 5)],
         "fit": {"n": 20_000, "epochs": None},
+        "compile": (2000, ["lkv_paper", "ts", "pfmb", "t1_tuned", "it2pfmbl"]),
         "runs": 5,
         "budget_s": 30.0,
     },

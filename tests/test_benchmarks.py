@@ -48,8 +48,10 @@ def test_entry_point_tiny_writes_every_workload(tmp_path):
         ("fit", "fixed penalty"),
         ("fit", "gradient"),
         ("fit", "select K=5"),
+        ("compile", "ts"),
     } <= kinds
-    assert {r["workload"] for r in rows} == {"inference", "km", "lstsq", "epoch", "hybrid", "sweep", "sim", "fit"}
+    workloads = {"inference", "km", "lstsq", "epoch", "hybrid", "sweep", "sim", "fit", "compile"}
+    assert {r["workload"] for r in rows} == workloads
     for r in rows:
         peer = r["variant"] == "anfis-toolbox"  # NumPy, nothing compiled
         assert r["backend"] == ("numpy" if peer else "cpu") and not r["note"].startswith("skipped")
