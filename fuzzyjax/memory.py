@@ -17,10 +17,10 @@ import jax
 from fuzzyjax.lstsq import GRAM_CHUNK
 from fuzzyjax.polynomial import n_monomials
 
-FIT_SYSTEM_SQUARES = 3  # (k, k) arrays per LS system (S, L, L^-1)
+FIT_SYSTEM_SQUARES = 2  # (k, k) arrays per LS system (S and the inverse the sweep builds in place)
 FIT_REGRESSOR_COPIES = {"local": 1, "global": 2}  # extra (N, k) regressor matrices beside the systems
 FIT_SAMPLE_ARRAYS = 2  # copies of the per-sample terms (features, firing, memberships) live at once
-CV_SYSTEM_SQUARES = 6  # (k, k) arrays per cross-validated LS system (S, L, L^-1 and the factorisation's carries)
+CV_SYSTEM_SQUARES = 3  # (k, k) arrays per cross-validated LS system (S, the inverse and the sweep's carry)
 SIM_DATA_COPIES = 4  # simulation state (mjx.Data) copies per trial: the scan carries and the step's temporaries
 STATED_FACTOR = 2.0  # tests: compiled temp bytes / model bytes within [1 / factor, factor]
 CPU_FRACTION = 0.5  # of the host's available RAM a sweep may plan with (shared with everything else)
@@ -47,22 +47,21 @@ def fit_point_bytes(
 ) -> int:
     """Device bytes of one fit point (:func:`fuzzyjax.fit_rules` as a sweep runs it).
 
-    ``s (S n_c k + 3 S k^2 + c N k + 2 N (K + R + 2 R d))``: per LS system a chunk of ``n_c = min(N, GRAM_CHUNK)``
-    weighted regressor rows and three ``(k, k)`` arrays (matrix, Cholesky factor, its inverse), ``c`` =
-    :data:`FIT_REGRESSOR_COPIES` more ``(N, k)`` regressor matrices and :data:`FIT_SAMPLE_ARRAYS` copies of the
-    per-sample features, firing and memberships; ``S = R m`` systems of ``k = K`` (local) or ``m`` of ``k = R K``
-    (global), the chunks shared by the outputs (``S / m``) when not ``robust``; ``s`` is ``itemsize``, ``K = P q``.
+    ``s (S_w n_c k + 2 S_w k^2 + c N k + 2 N (K + R + 2 R d))``: per LS system a chunk of
+    ``n_c = min(N, GRAM_CHUNK)`` weighted regressor rows and two ``(k, k)`` arrays (the matrix and its inverse),
+    ``c`` = :data:`FIT_REGRESSOR_COPIES` more ``(N, k)`` regressor matrices and :data:`FIT_SAMPLE_ARRAYS` copies
+    of the per-sample features, firing and memberships; ``S = R m`` systems of ``k = K`` (local) or ``m`` of
+    ``k = R K`` (global), the chunks and matrices shared by the outputs (``S_w = S / m``) when not ``robust``
+    (else ``S_w = S``); ``s`` is ``itemsize``, ``K = P q``.
     With ``cv_folds`` (the LS's cross-validation of ``n_strengths`` penalties, all folds x strengths in one vmap)
-    add ``s F (S' n_c k + T (6 S' k^2 + 2 N m))``, ``F`` folds, ``T`` strengths, ``S'`` the systems with their
+    add ``s F (S' n_c k + T (3 S' k^2 + 2 N m))``, ``F`` folds, ``T`` strengths, ``S'`` the systems with their
     own matrix (``S / m`` when not ``robust``: the outputs share one factorisation).
     """
     n, r, m = n_samples, n_rules, n_outputs
     k_rule = regressors(n_premise, n_signal, degree)
     systems, k = (r * m, k_rule) if ls_mode == "local" else (m, r * k_rule)
     weighted = systems if robust else systems // m  # IRLS weights differ per output
-    ls = (
-        weighted * min(n, GRAM_CHUNK) * k + FIT_SYSTEM_SQUARES * systems * k * k + FIT_REGRESSOR_COPIES[ls_mode] * n * k
-    )
+    ls = weighted * (min(n, GRAM_CHUNK) * k + FIT_SYSTEM_SQUARES * k * k) + FIT_REGRESSOR_COPIES[ls_mode] * n * k
     per_sample = FIT_SAMPLE_ARRAYS * n * (k_rule + r + 2 * r * n_premise)
     cv = cv_folds * (
         weighted * min(n, GRAM_CHUNK) * k + n_strengths * (CV_SYSTEM_SQUARES * weighted * k * k + 2 * n * m)
