@@ -30,7 +30,8 @@ fit    ``fuzzyjax.fit(z, y, key=0)`` on ``sin(x0) cos(x1)`` with 2 % noise
 compile the program of one sweep point's fit (:func:`fuzzyjax.fit.fit_point`) per model, with the
        fixed settings of ``configs/fewshot.yaml`` on N random samples of the pressing data's shapes
        (9 premises, 3 axes), traced, lowered and compiled ahead of time: ``compile_s`` and ``wall_s``
-       are those seconds, the note the program's StableHLO lines (before XLA's optimisation).
+       are those seconds (:func:`benchmarks.measure.compile_aot`), ``xla_mem_mb`` its buffers, the note
+       the lines of its optimised HLO.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ import jax
 import numpy as np
 
 from benchmarks import problems
-from benchmarks.measure import CompileTime, PeakMemory, specs
+from benchmarks.measure import CompileTime, PeakMemory, compile_aot, program_bytes, specs
 from benchmarks.table import new_row, set_target
 from fuzzyjax.config import FinetuneConfig, FitConfig, LstsqConfig, SelectConfig
 
@@ -332,12 +333,8 @@ def compile_fit(size: dict) -> Iterator[dict]:
         spec = model_spec(name, cfg.fit)
         u = rng.normal(size=(n, len(spec.columns(3)))).astype(np.float32)
         args = specs((z, y, u, w, np.zeros_like(w), jax.random.key(0)))
-        point = functools.partial(fit_point, config=spec.config)
-        tic = time.perf_counter()
-        lowered = jax.jit(point).lower(*args)
-        lines = lowered.as_text().count("\n")
-        lowered.compile()
-        seconds = time.perf_counter() - tic
+        compiled, seconds = compile_aot(functools.partial(fit_point, config=spec.config), *args)
+        lines = compiled.as_text().count("\n")
         yield new_row(
             "compile",
             name,
@@ -348,5 +345,6 @@ def compile_fit(size: dict) -> Iterator[dict]:
             wall_s=seconds,
             throughput=1 / seconds,
             unit="programs/s",
-            note=f"fit_point of configs/fewshot.yaml's fixed settings; {lines} StableHLO lines",
+            xla_mem_mb=round((program_bytes(compiled) or 0) / 2**20),
+            note=f"fit_point of configs/fewshot.yaml's fixed settings; {lines} lines of optimised HLO",
         )

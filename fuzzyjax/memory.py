@@ -55,7 +55,7 @@ def fit_point_bytes(
     (else ``S_w = S``); ``s`` is ``itemsize``, ``K = P q``.
     With ``cv_folds`` (the LS's cross-validation of ``n_strengths`` penalties, all folds x strengths in one vmap)
     add ``s F (S' n_c k + T (3 S' k^2 + 2 N m))``, ``F`` folds, ``T`` strengths, ``S'`` the systems with their
-    own matrix (``S / m`` when not ``robust``: the outputs share one factorisation).
+    own matrix (``S / m`` when not ``robust``: the outputs share one matrix and its inverse).
     """
     n, r, m = n_samples, n_rules, n_outputs
     k_rule = regressors(n_premise, n_signal, degree)
