@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from fuzzyjax import membership
 from fuzzyjax.polynomial import consequent_features, n_monomials, poly_features
-from fuzzyjax.type_reduction import REDUCERS, TYPE_REDUCTIONS, karnik_mendel, rescaled
+from fuzzyjax.type_reduction import REDUCERS, TYPE_REDUCTIONS, karnik_mendel, mixing_weights, rescaled
 
 
 @jax.tree_util.register_dataclass
@@ -209,7 +209,7 @@ def normalized_firing_one(params: Params, z: jax.Array) -> jax.Array:
     """Normalised firing ``(R,)`` of one raw premise with ``b = 1/2`` (Nie–Tan), summing to 1."""
     z_std = (z - params.scaler.z_mean) / params.scaler.z_scale
     log_lo, log_hi = log_firing_interval(params, z_std)
-    return jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))
+    return mixing_weights(log_lo, log_hi)[0]
 
 
 def rule_weights_one(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.Array:
@@ -222,12 +222,9 @@ def rule_weights_one(params: Params, z_std: jax.Array, u_std: jax.Array) -> jax.
     """
     log_lo, log_hi = log_firing_interval(params, z_std)
     if params.type_reduction == "b_weighted":
-        log_w = jnp.logaddexp(
-            log_lo[:, None] + jax.nn.log_sigmoid(params.raw_b), log_hi[:, None] + jax.nn.log_sigmoid(-params.raw_b)
-        )
-        return jax.nn.softmax(log_w, axis=0)
+        return mixing_weights(log_lo, log_hi, params.raw_b).T
     if params.type_reduction == "nie_tan":
-        return jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))[:, None]
+        return mixing_weights(log_lo, log_hi).T
     y = jax.lax.stop_gradient(rule_outputs(params, z_std, u_std)).T  # (m, R)
     w_lo, w_hi = rescaled(log_lo, log_hi)
     t_l, t_r = jax.lax.stop_gradient(karnik_mendel(w_lo[None, :], w_hi[None, :], y))

@@ -11,19 +11,38 @@ import jax
 import jax.numpy as jnp
 
 
+def mixing_weights(log_lo: jax.Array, log_hi: jax.Array, raw_b: jax.Array | None = None) -> jax.Array:
+    """Normalised rule weights ``(m_b, R)`` of eq. (4), ``w_l ∝ b_l w_lower,l + (1 - b_l) w_upper,l``,
+    from one sample's log firing bounds ``(R,)`` each and ``raw_b: (R, m_b)`` (``b = sigmoid(raw_b)``;
+    ``None``: ``b = 1/2``, Nie & Tan 2008).
+
+    The rules are the last axis: under ``vmap`` over samples the sums over rules then run along
+    contiguous memory; a ``(N, R, 1)`` layout made XLA:CPU's mixing 10x slower (docs/performance.md).
+    """
+    if raw_b is None:  # b = 1/2 scales both terms alike, which the normalisation cancels
+        a, c = log_lo[None], log_hi[None]
+    else:
+        a, c = log_lo[None] + jax.nn.log_sigmoid(raw_b).T, log_hi[None] + jax.nn.log_sigmoid(-raw_b).T
+    # shifted by the largest term, the sum is >= 1 (no eps) and no exp overflows; the ratio does not
+    # depend on the shift, so it carries no gradient
+    shift = jax.lax.stop_gradient(jnp.maximum(a.max(-1, keepdims=True), c.max(-1, keepdims=True)))
+    w = jnp.exp(a - shift) + jnp.exp(c - shift)
+    return w / jnp.sum(w, -1, keepdims=True)
+
+
+def _mix(w: jax.Array, y_rules: jax.Array) -> jax.Array:
+    # output j mixes the rules with weights w[j] (or w[0] for all outputs): (m_w, R), (R, m) -> (m,)
+    # full float32 products: the GPU default (TF32) would break the float32 contract
+    w = jnp.broadcast_to(w, (y_rules.shape[1], w.shape[1]))
+    return jnp.einsum("jr,rj->j", w, y_rules, precision=jax.lax.Precision.HIGHEST)
+
+
 def _b_weighted(params, log_lo, log_hi, y_rules):
-    # log(w_lo * b + w_hi * (1 - b)), eq. (4), then normalise over rules (softmax = eps-free ratio)
-    log_w = jnp.logaddexp(
-        log_lo[:, None] + jax.nn.log_sigmoid(params.raw_b),
-        log_hi[:, None] + jax.nn.log_sigmoid(-params.raw_b),
-    )
-    return jnp.sum(jax.nn.softmax(log_w, axis=0) * y_rules, axis=0)
+    return _mix(mixing_weights(log_lo, log_hi, params.raw_b), y_rules)
 
 
 def _nie_tan(params, log_lo, log_hi, y_rules):
-    # Nie & Tan (2008): centre of the firing interval; b fixed at 1/2
-    w = jax.nn.softmax(jnp.logaddexp(log_lo, log_hi))
-    return jnp.sum(w[:, None] * y_rules, axis=0)
+    return _mix(mixing_weights(log_lo, log_hi), y_rules)
 
 
 def _km_centre(params, log_lo, log_hi, y_rules):
