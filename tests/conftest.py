@@ -3,6 +3,8 @@ import os
 # two host devices so that sharding/vmap paths can be exercised on a CPU-only machine
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 
+import tempfile
+
 import jax
 import pytest
 
@@ -10,6 +12,15 @@ from fuzzyjax.config import LstsqConfig
 
 # implicit rank promotion hides shape bugs, so every broadcast must be spelled out (as in equinox's conftest)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+# One persistent compilation cache for the whole run, shared by the xdist workers (they inherit the
+# variable from the controller, which imports this file first): many modules compile the same
+# programs (the tiny CLI run, the fits of the small configs), and the jit caches are cleared between
+# modules (below). A fresh folder per run, so a run never loads what an earlier checkout compiled.
+if "FUZZYJAX_TESTS_JAX_CACHE" not in os.environ:
+    os.environ["FUZZYJAX_TESTS_JAX_CACHE"] = tempfile.mkdtemp(prefix="fuzzyjax-tests-jax-cache-")
+jax.config.update("jax_compilation_cache_dir", os.environ["FUZZYJAX_TESTS_JAX_CACHE"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 # the LS of the experiment configs (configs/*.yaml): the paper's per-rule robust fit
 EXPERIMENT_LSTSQ = LstsqConfig(mode="local", ridge=1e-3, degree_penalty=0.0, huber_delta=1.345)

@@ -2,9 +2,12 @@
 
 from pathlib import Path
 
-import nbclient
-import nbformat
 import pytest
+
+# the test extras hold both; a machine without them (the GPU image) skips this slow test instead of
+# failing the whole run's collection
+nbclient = pytest.importorskip("nbclient")
+nbformat = pytest.importorskip("nbformat")
 
 NOTEBOOK = Path(__file__).parents[1] / "notebooks" / "quickstart.ipynb"
 
