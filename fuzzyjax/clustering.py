@@ -206,7 +206,9 @@ def _weighted_means(data: jax.Array, um_w: jax.Array) -> jax.Array:
     """(C, d) centres c_j = Σ_i a_ij x_i / Σ_i a_ij for a = w_i u_ij^m of shape (N, C)."""
     total = jnp.sum(um_w, axis=0)
     # A cluster no point belongs to would give 0/0; the tiny floor keeps it finite.
-    return (um_w.T @ data) / jnp.maximum(total, jnp.finfo(data.dtype).tiny)[:, None]
+    # full float32 products: the GPU default (TF32) moved FCM's centres by 1e-3 relative there
+    means = jnp.matmul(um_w.T, data, precision=jax.lax.Precision.HIGHEST)
+    return means / jnp.maximum(total, jnp.finfo(data.dtype).tiny)[:, None]
 
 
 def fcm_memberships(data, centres, m=2.0) -> jax.Array:
@@ -352,6 +354,6 @@ def cluster_spreads(data, centres, memberships, m=2.0, weights=None, min_spread=
     a = w[:, None] * u**m  # (N, C)
     sq_dev = (data[:, None, :] - centres[None, :, :]) ** 2  # (N, C, d)
     total = jnp.maximum(jnp.sum(a, axis=0), jnp.finfo(data.dtype).tiny)  # (C,)
-    var = jnp.einsum("nc,ncd->cd", a, sq_dev) / total[:, None]
+    var = jnp.einsum("nc,ncd->cd", a, sq_dev, precision=jax.lax.Precision.HIGHEST) / total[:, None]
     # Floor the variance, not σ, so the sqrt never sees 0 (finite gradient).
     return jnp.sqrt(jnp.maximum(var, jnp.square(jnp.asarray(min_spread, data.dtype))))

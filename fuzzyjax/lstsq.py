@@ -225,7 +225,7 @@ def cross_validated_penalty(features, y, firing, weights, folds, penalties, n_fo
 
 def effective_samples(firing: jax.Array, weights: jax.Array) -> jax.Array:
     """Firing-weighted sample count per rule, ``(R,)``: ``sum_i w_i f_il``."""
-    return weights @ firing
+    return _mm(weights, firing)
 
 
 def fit_consequents(features, y, firing, weights, ridge, ls) -> jax.Array:

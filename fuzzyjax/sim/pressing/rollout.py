@@ -246,7 +246,19 @@ def _make_simulator(config: PressingConfig) -> Simulator:
     state = jax.eval_shape(mjx_ops.make_data, mx)
     data_bytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(state))
     trial_bytes = memory.sim_trial_bytes(data_bytes, n_samples)
-    return Simulator(config, model, calib, rollout, jax.jit(jax.vmap(rollout)), trial_bytes)
+    full = _full_precision(rollout)
+    return Simulator(config, model, calib, full, jax.jit(jax.vmap(full)), trial_bytes)
+
+
+def _full_precision(fn: Callable) -> Callable:
+    """``fn`` traced with float32 matrix products: MJX's own products follow JAX's default, TF32
+    on a GPU, which left 1e-4 N in ``m a - F_site`` out of contact there (the CPU: ~1e-8 N)."""
+
+    def traced(*args):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args)
+
+    return traced
 
 
 def run_batched(
