@@ -318,7 +318,8 @@ def _quiet_orbax():
 def _read_failure(where: Path, err: BaseException) -> str:
     """What a failed orbax read says in one line: for a tensorstore error, the leaf it was reading
     and the innermost cause in the last file it names; else the error's first line."""
-    text = str(err).split(" [tensorstore_spec")[0]
+    # newer tensorstore builds put "[source locations='...']" after each file: noise to a user
+    text = re.sub(r"\s*\[source locations='.*?'\]", "", str(err), flags=re.DOTALL).split(" [tensorstore_spec")[0]
     leaf = re.search(r'"([^"/]+)/\.z(?:array|attrs|group)"', text)
     files = list(re.finditer(r'local file "([^"]+)"', text))
     if leaf is None or not files:
