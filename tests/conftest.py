@@ -26,6 +26,16 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 EXPERIMENT_LSTSQ = LstsqConfig(mode="local", ridge=1e-3, degree_penalty=0.0, huber_delta=1.345)
 
 
+def pytest_collection_modifyitems(config, items):
+    """Skip the tests marked ``cpu_only(reason)`` on another backend, giving the reason."""
+    if jax.default_backend() == "cpu":
+        return
+    for item in items:
+        marker = item.get_closest_marker("cpu_only")
+        if marker is not None:
+            item.add_marker(pytest.mark.skip(reason=f"CPU only: {marker.args[0]}"))
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _drop_compiled_programs():
     """Free each test module's compiled programs when it ends: XLA:CPU maps memory for every

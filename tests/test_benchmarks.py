@@ -103,7 +103,8 @@ def test_profile_finds_the_dominant_op(tmp_path):
             f(a).block_until_ready()
     rows = profile.hottest(tmp_path, top=3)
     assert rows and all(ms > 0 and n >= 1 for _, _, ms, n in rows)
-    assert rows[0][1].startswith("dot") or "fusion" in rows[0][1]
+    # XLA:GPU runs the program as one CUDA graph, named command_buffer in the trace
+    assert rows[0][1].startswith("dot") or "fusion" in rows[0][1] or rows[0][1].startswith("command_buffer")
     assert "hlo_module" in profile.format_hottest(rows)
     with pytest.raises(FileNotFoundError, match="--profile"):
         profile.hottest(tmp_path / "empty")

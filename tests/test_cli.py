@@ -41,6 +41,7 @@ def write_config(tmp_path: Path, data_path: Path) -> Path:
 @pytest.fixture(scope="module")
 def trained(data_path, tmp_path_factory):
     """A finished run: (config path, run folder, stdout of `train --record`)."""
+    pytest.importorskip("rerun")  # a required dependency, missing only where it cannot be installed
     tmp = tmp_path_factory.mktemp("cli")
     config = write_config(tmp, data_path)
     out = io.StringIO()  # a module fixture cannot use capsys

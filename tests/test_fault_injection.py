@@ -84,6 +84,9 @@ FIRST_AND_REST = [
 ]
 
 
+# On an H200 one of 27 centres of a resumed run ended 1 ulp from the uninterrupted one's: XLA:GPU
+# does not promise bit-identical results across processes (autotuned kernels, atomic reductions)
+@pytest.mark.cpu_only("bit-identical results across processes are XLA:CPU's")
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("chosen", FIRST_AND_REST)
 def test_sigkill_at_any_moment_then_resume_ends_bit_identical(reference, cache, data_path, tmp_path, capsys, chosen):

@@ -1,5 +1,6 @@
 import dataclasses
 import functools
+import re
 
 import jax
 import jax.numpy as jnp
@@ -295,11 +296,19 @@ def test_a_huge_unit_fits_the_same_model(scale):
     ],
 )
 def test_data_at_the_limit_of_float32_raise_naming_the_stage_and_the_cause(which, message):
+    """Either the same model in that unit (XLA:GPU's arithmetic stayed finite there on an H200)
+    or one error naming the stage and the magnitude (XLA:CPU overflows): never NaN output."""
     z, y = _smooth_problem()
     big = dict(z=z, y=y)
     big[which] = big[which] * np.float32(1e38)
-    with pytest.raises(ValueError, match=message):
-        fuzzyjax.fit(**big, config=SCALE_CONFIG)
+    try:
+        model = fuzzyjax.fit(**big, config=SCALE_CONFIG)
+    except ValueError as e:
+        assert re.match(message, str(e)), str(e)
+        return
+    base = np.asarray(fuzzyjax.predict(fuzzyjax.fit(z, y, config=SCALE_CONFIG), z))
+    pred = np.asarray(fuzzyjax.predict(model, big["z"])) / (np.float32(1e38) if which == "y" else 1)
+    np.testing.assert_allclose(pred, base, rtol=1e-3, atol=1e-4)
 
 
 def test_values_beyond_float32_are_named_not_called_inf():

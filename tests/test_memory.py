@@ -33,6 +33,9 @@ def _random_data(n, axes=3):
     )
 
 
+# the model is XLA:CPU's buffer assignment; XLA:GPU adds ~32 MiB of its own to any program
+# (33.6 MB for a 0.29 MB lkv_paper fit on an H200), outside what fuzzyjax.memory plans
+@pytest.mark.cpu_only("fuzzyjax.memory models XLA:CPU's buffer assignment")
 @pytest.mark.parametrize("cv", [False, True], ids=["fixed penalty", "cross-validated penalty"])
 @pytest.mark.parametrize(
     ("name", "n", "rules", "degree", "batch"),

@@ -61,6 +61,7 @@ def sweep3():
     return tiny(3)  # noqa: F821  (defined by exec above)
 
 
+@pytest.mark.cpu_only("two forced host CPU devices (conftest's XLA_FLAGS)")
 def test_two_devices_are_visible():
     assert jax.device_count() == 2  # conftest's XLA_FLAGS
     assert point_mesh(None).devices.size == 2 and point_mesh(None).axis_names == ("points",)
@@ -68,6 +69,7 @@ def test_two_devices_are_visible():
 
 
 @pytest.mark.slow
+@pytest.mark.cpu_only("two or four forced host CPU devices")
 def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
     spec, z, u, y, levels, masks, keys = sweep3  # P = 3 on 2 devices: one padded point
     one = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2, devices=1)
@@ -78,6 +80,7 @@ def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
 
 
 @pytest.mark.slow
+@pytest.mark.cpu_only("two or four forced host CPU devices")
 def test_fit_many_outputs_are_sharded_over_points(sweep3):
     spec, z, u, y, _, masks, keys = sweep3
     trials, t, _ = z.shape
@@ -101,8 +104,9 @@ def test_fit_many_outputs_are_sharded_over_points(sweep3):
 
 def test_too_many_devices_names_the_config_key(sweep3):
     spec, z, u, y, levels, masks, keys = sweep3
-    with pytest.raises(ValueError, match=r"sweep\.devices.*1\.\.2"):
-        evaluate(spec, z, u, y, y, masks, keys, levels, devices=3)
+    n = jax.device_count()
+    with pytest.raises(ValueError, match=rf"sweep\.devices.*1\.\.{n}"):
+        evaluate(spec, z, u, y, y, masks, keys, levels, devices=n + 1)
     with pytest.raises(ValueError, match=r"sweep\.devices"):
         point_mesh(0)
 
@@ -121,6 +125,7 @@ def test_config_devices_field_is_validated():
 
 
 @pytest.mark.slow
+@pytest.mark.cpu_only("two or four forced host CPU devices")
 def test_four_host_devices_equal_one(tmp_path):
     # every model, the IT2 and type-1 polynomial ones included: their LS solves used to
     # deadlock in XLA:CPU's batched LAPACK on forced host devices (docs/performance.md)
