@@ -9,6 +9,6 @@ set:
   - models=[it2pfmbl]
   - demos_per_operator=16
 grid:
-  - fit.clustering.uncertainty=[0.0, 0.2, 0.4]
+  - fit.clustering.uncertainty=[0.0, 0.4]
   - fit.finetune.freeze=[[], [type_reduction]]     # b learned / fixed
 output: results/partner_footprint_cpu

@@ -114,7 +114,7 @@ def test_the_shipped_partner_configs_load():
     root = Path(__file__).parents[1]
     for name in ("partner", "partner_full", "partner_collisions"):
         load_config(PartnerConfig, root / "configs" / f"{name}.yaml")
-    sizes = {"partner_study": 15, "partner_footprint": 8, "partner_study_cpu": 4, "partner_footprint_cpu": 6}
+    sizes = {"partner_study": 15, "partner_footprint": 8, "partner_study_cpu": 4, "partner_footprint_cpu": 4}
     for name, n in sizes.items():
         cfg = load_config(StudyConfig, root / "configs" / f"{name}.yaml")
         cfg = dataclasses.replace(cfg, base=str(root / cfg.base))
