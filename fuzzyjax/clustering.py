@@ -206,7 +206,7 @@ def _weighted_means(data: jax.Array, um_w: jax.Array) -> jax.Array:
     """(C, d) centres c_j = Σ_i a_ij x_i / Σ_i a_ij for a = w_i u_ij^m of shape (N, C)."""
     total = jnp.sum(um_w, axis=0)
     # A cluster no point belongs to would give 0/0; the tiny floor keeps it finite.
-    # full float32 products: the GPU default (TF32) moved FCM's centres by 1e-3 relative there
+    # full float32 products: the GPU default (TF32) would move FCM's centres by 1e-3 relative
     means = jnp.matmul(um_w.T, data, precision=jax.lax.Precision.HIGHEST)
     return means / jnp.maximum(total, jnp.finfo(data.dtype).tiny)[:, None]
 

@@ -17,7 +17,7 @@ def mixing_weights(log_lo: jax.Array, log_hi: jax.Array, raw_b: jax.Array | None
     ``None``: ``b = 1/2``, Nie & Tan 2008).
 
     The rules are the last axis: under ``vmap`` over samples the sums over rules then run along
-    contiguous memory; a ``(N, R, 1)`` layout made XLA:CPU's mixing 10x slower (docs/performance.md).
+    contiguous memory; XLA:CPU runs the sums over an ``(N, R, 1)`` layout 10x slower (docs/performance.md).
     """
     if raw_b is None:  # b = 1/2 scales both terms alike, which the normalisation cancels
         a, c = log_lo[None], log_hi[None]

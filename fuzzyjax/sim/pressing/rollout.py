@@ -252,7 +252,7 @@ def _make_simulator(config: PressingConfig) -> Simulator:
 
 def _full_precision(fn: Callable) -> Callable:
     """``fn`` traced with float32 matrix products: MJX's own products follow JAX's default, TF32
-    on a GPU, which left 1e-4 N in ``m a - F_site`` out of contact there (the CPU: ~1e-8 N)."""
+    on a GPU, where ``m a - F_site`` out of contact would be 1e-4 N instead of ~1e-8 N."""
 
     def traced(*args):
         with jax.default_matmul_precision("highest"):
