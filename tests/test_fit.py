@@ -295,7 +295,7 @@ def test_a_huge_unit_fits_the_same_model(scale):
         ("z", r"^fit: the (standardisation|clustering) gave NaN or inf \(.*\); premises \(z\) of magnitude 2e\+38"),
     ],
 )
-def test_data_at_the_limit_of_float32_raise_naming_the_stage_and_the_cause(which, message):
+def test_data_at_the_limit_of_float32_fit_the_same_model_or_raise_naming_the_stage(which, message):
     """Either the same model in that unit (XLA:GPU's arithmetic stayed finite there on an H200)
     or one error naming the stage and the magnitude (XLA:CPU overflows): never NaN output."""
     z, y = _smooth_problem()

@@ -20,6 +20,8 @@ from fuzzyjax.sweep import evaluate, fit_many, point_mesh, predict_many
 # float32 reassociation only: a device's block is vmapped in other batch widths than the
 # single-device run's, so XLA may sum in another order; splits and keys are identical
 RTOL, ATOL = 1e-4, 1e-5
+# the tests that build meshes of two or four devices, which the CPU gets from XLA_FLAGS
+FORCED_DEVICES = pytest.mark.cpu_only("two or four forced host CPU devices")
 
 TINY = """
 import numpy as np, jax, jax.numpy as jnp
@@ -69,7 +71,7 @@ def test_two_devices_are_visible():
 
 
 @pytest.mark.slow
-@pytest.mark.cpu_only("two or four forced host CPU devices")
+@FORCED_DEVICES
 def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
     spec, z, u, y, levels, masks, keys = sweep3  # P = 3 on 2 devices: one padded point
     one = evaluate(spec, z, u, y, y, masks, keys, levels, batch_size=2, devices=1)
@@ -80,7 +82,7 @@ def test_sharded_evaluate_equals_single_device_with_padding(sweep3):
 
 
 @pytest.mark.slow
-@pytest.mark.cpu_only("two or four forced host CPU devices")
+@FORCED_DEVICES
 def test_fit_many_outputs_are_sharded_over_points(sweep3):
     spec, z, u, y, _, masks, keys = sweep3
     trials, t, _ = z.shape
@@ -125,7 +127,7 @@ def test_config_devices_field_is_validated():
 
 
 @pytest.mark.slow
-@pytest.mark.cpu_only("two or four forced host CPU devices")
+@FORCED_DEVICES
 def test_four_host_devices_equal_one(tmp_path):
     # every model, the IT2 and type-1 polynomial ones included: their LS solves used to
     # deadlock in XLA:CPU's batched LAPACK on forced host devices (docs/performance.md)
