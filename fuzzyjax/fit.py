@@ -188,7 +188,18 @@ def fit_weights(weights, val_weights, key, config: FitConfig) -> tuple[jax.Array
 
 
 def initial_model(
-    z, y, u, weights, val_weights, centres0, key, config: FitConfig, stop_rows=None, penalty=None, folds=None
+    z,
+    y,
+    u,
+    weights,
+    val_weights,
+    centres0,
+    key,
+    config: FitConfig,
+    stop_rows=None,
+    penalty=None,
+    folds=None,
+    spread_scale=None,
 ):
     """The LS-initialised model and its training data, the stages of :func:`fit_rules` before
     fine-tuning (same arguments). Returns ``(ls_params, batch, train_key, info)``: the model
@@ -203,7 +214,8 @@ def initial_model(
     centres, memb = clustering.fuzzy_cmeans(
         z_std, centres0.shape[0], c.fcm_m, tol=c.fcm_tol, max_iter=c.fcm_max_iter, init=centres0, weights=all_w
     )
-    spread = c.spread_scale * clustering.cluster_spreads(z_std, centres, memb, c.fcm_m, weights=all_w)
+    scale = c.spread_scale if spread_scale is None else spread_scale
+    spread = scale * clustering.cluster_spreads(z_std, centres, memb, c.fcm_m, weights=all_w)
     if mc.membership == "gauss_std":
         sigma, unc = spread * (1.0 - c.uncertainty), 2.0 * c.uncertainty * spread
     else:
@@ -266,6 +278,7 @@ def fit_rules(
     stop_rows: int | None = None,
     penalty: Penalty | None = None,
     folds=None,
+    spread_scale=None,
 ) -> tuple[Params, FitInfo]:
     """Fit a model with ``R = centres0.shape[0]`` rules (jit-able, vmap-able core of :func:`fit`).
 
@@ -279,12 +292,14 @@ def fit_rules(
       penalty: consequent penalty strengths of the LS and the training objective (``None``: ``config.lstsq``'s,
         cross-validated when it lists several).
       folds: (N,) integer folds ``0..lstsq.cv_folds-1`` of that cross-validation (``None``: random, per sample).
+      spread_scale: scalar Gaussian width factor (``None``: ``clustering.spread_scale``); an array, so that
+        fits differing only in width share one compiled program.
 
     Returns:
       ``(params, info)``: the :class:`Params` and their :class:`FitInfo`.
     """
     ls_params, batch, k_train, info = initial_model(
-        z, y, u, weights, val_weights, centres0, key, config, stop_rows, penalty, folds
+        z, y, u, weights, val_weights, centres0, key, config, stop_rows, penalty, folds, spread_scale
     )
     if config.finetune.epochs == 0:
         return ls_params, FitInfo(train_state=None, **info)
@@ -299,14 +314,18 @@ def stage_keys(key) -> jax.Array:
     return jax.random.split(key)
 
 
-def fit_point(z, y, u, weights, val_weights, key, config: FitConfig, stop_rows: int | None = None):
+def fit_point(
+    z, y, u, weights, val_weights, key, config: FitConfig, stop_rows: int | None = None, penalty=None, spread_scale=None
+):
     """:func:`fit`'s stages for a fixed ``clustering.n_rules``, jit- and vmap-able (a sweep point).
     Same arguments as :func:`fit_rules`, with ``key`` in place of the centres; returns its
     ``(params, info)``."""
     k_struct, k_fit = stage_keys(key)
     assert config.clustering.n_rules is not None, "a sweep point has a fixed clustering.n_rules"
     centres0 = sample_centres(z, weights + val_weights, config.clustering.n_rules, k_struct)
-    return fit_rules(z, y, u, weights, val_weights, centres0, k_fit, config, stop_rows)
+    return fit_rules(
+        z, y, u, weights, val_weights, centres0, k_fit, config, stop_rows, penalty, spread_scale=spread_scale
+    )
 
 
 _initial_model = jax.jit(initial_model, static_argnames=("config", "stop_rows"))

@@ -10,6 +10,7 @@ with the data replicated, and predictions stream over chunks of ``chunk_size`` s
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 from typing import Literal
@@ -20,8 +21,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from fuzzyjax import memory, metrics
-from fuzzyjax.config import FitConfig, check_size
-from fuzzyjax.fit import fit_point, fit_weights, stage_keys
+from fuzzyjax.config import ClusteringConfig, FitConfig, check_size
+from fuzzyjax.fit import Penalty, fit_point, fit_weights, stage_keys
 from fuzzyjax.model import Params, predict_batch
 from fuzzyjax.train import stopping_weights
 
@@ -120,17 +121,62 @@ def _stop_rows(config: FitConfig, weights, val_weights, keys) -> int | None:
     return None if rows >= weights.shape[1] else rows
 
 
+_SHARED_RIDGE = 1.0  # the static ridge of a program whose points carry their own (any valid value)
+
+
+def one_strength(config: FitConfig) -> bool:
+    """Whether ``config.lstsq`` has one penalty strength, so that sweep points may carry their own
+    ridges (``fit_many``'s ``ridges``)."""
+    return len(config.lstsq.strengths(config.model.degree)) == 1
+
+
+def shared_config(config: FitConfig) -> FitConfig:
+    """``config`` with the fields no sweep program reads as constants set to one value: the
+    subtractive radius (a sweep has a fixed rule count), the Gaussian width and, with one penalty
+    strength, the ridge (both per-point arrays of the programs). Configs that differ only there
+    therefore compile one program of each kind, as the force protocols' candidates do."""
+    default = ClusteringConfig()
+    rep = dataclasses.replace
+    clustering = rep(config.clustering, radius=default.radius, spread_scale=default.spread_scale)
+    lstsq = rep(config.lstsq, ridge=_SHARED_RIDGE) if one_strength(config) else config.lstsq
+    return rep(config, clustering=clustering, lstsq=lstsq)
+
+
+def _point_settings(config: FitConfig, n: int, ridges, spread_scales, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point ridges and widths ``(n,)``, ``config``'s where not given; a ``ValueError``
+    naming the argument for a wrong shape, a value that is not finite and > 0, or ridges where
+    ``config.lstsq`` lists several strengths (its own cross-validation chooses there)."""
+    if ridges is not None and not one_strength(config):
+        raise ValueError("ridges: config.lstsq lists several penalty strengths (cross-validated per fit); give one")
+    out = []
+    for name, given, default in (
+        ("ridges", ridges, config.lstsq.strengths(config.model.degree)[0][0]),
+        ("spread_scales", spread_scales, config.clustering.spread_scale),
+    ):
+        a = np.full(n, default, dtype) if given is None else np.asarray(given, dtype)
+        if a.shape != (n,) or not np.all(np.isfinite(a) & (a > 0)):
+            raise ValueError(f"{name}: must be {n} finite values > 0 (one per point), got shape {a.shape}")
+        out.append(a)
+    return out[0], out[1]
+
+
 @functools.partial(jax.jit, static_argnames=("config", "batch_size", "mesh", "stop_rows"))
-def _fit_points(config: FitConfig, z, y, u, weights, val_weights, keys, batch_size, mesh, stop_rows=None) -> Params:
-    def block(weights, val_weights, keys, z, y, u):
+def _fit_points(
+    config: FitConfig, z, y, u, weights, val_weights, keys, ridges, spread_scales, batch_size, mesh, stop_rows=None
+) -> Params:
+    per_point_ridge = one_strength(config)
+    degree_penalty = config.lstsq.strengths(config.model.degree)[0][1]
+
+    def block(weights, val_weights, keys, ridges, spread_scales, z, y, u):
         def one(args):
-            w, vw, key = args
-            params, _ = fit_point(z, y, u, w, vw, key, config, stop_rows)
+            w, vw, key, ridge, scale = args
+            penalty = Penalty(ridge, jnp.asarray(degree_penalty, ridge.dtype)) if per_point_ridge else None
+            params, _ = fit_point(z, y, u, w, vw, key, config, stop_rows, penalty, scale)
             return params
 
-        return jax.lax.map(one, (weights, val_weights, keys), batch_size=batch_size)
+        return jax.lax.map(one, (weights, val_weights, keys, ridges, spread_scales), batch_size=batch_size)
 
-    return _over_points(block, mesh, 3)(weights, val_weights, keys, z, y, u)
+    return _over_points(block, mesh, 5)(weights, val_weights, keys, ridges, spread_scales, z, y, u)
 
 
 @functools.partial(jax.jit, static_argnames=("config", "batch_size", "chunk_size", "mesh"))
@@ -230,7 +276,17 @@ def _plan(
 
 
 def fit_many(
-    config: FitConfig, z, y, u, weights, val_weights, keys, batch_size: _Size = "auto", devices: int | None = None
+    config: FitConfig,
+    z,
+    y,
+    u,
+    weights,
+    val_weights,
+    keys,
+    batch_size: _Size = "auto",
+    devices: int | None = None,
+    ridges=None,
+    spread_scales=None,
 ) -> Params:
     """Fit ``config`` (``clustering.n_rules`` set: the rule count is static) once per sweep point.
 
@@ -238,6 +294,8 @@ def fit_many(
       z, y, u: (N, d) premises, (N, m) targets, (N, q) signals.
       weights, val_weights: (P, N) training and early-stopping weights of each point (an all-zero
         validation row: a random sample split). keys: (P,).
+      ridges, spread_scales: (P,) each point's ``lstsq.ridge`` (``config.lstsq`` with one strength)
+        and ``clustering.spread_scale`` (``None``: the config's); points of any values share one program.
       batch_size: points vmapped at a time per device (``"auto"``: from :mod:`fuzzyjax.memory`).
       devices: devices the points are split over (``None``: all visible, 1: no sharding; :func:`point_mesh`).
 
@@ -248,11 +306,13 @@ def fit_many(
     n, n_samples = np.shape(weights)[0], np.shape(z)[0]
     shapes = dict(z=(n_samples, None), y=(n_samples, None), u=(n_samples, None), keys=(n,))
     _check_shapes(shapes | dict(weights=(n, n_samples), val_weights=(n, n_samples)), locals())
+    settings = _point_settings(config, n, ridges, spread_scales, jnp.result_type(z))
+    config = shared_config(config)
     mesh = point_mesh(devices)
     batch_size, _ = _plan(config, mesh, n, z, u, y.shape[1], batch_size, None, fit=True)
     idx = _pad_index(n, mesh)
-    points = [a[idx] for a in (weights, val_weights, keys)]
-    stop_rows = _stop_rows(config, *points)
+    points = [a[idx] for a in (weights, val_weights, keys, *settings)]
+    stop_rows = _stop_rows(config, *points[:3])
     sharded = [_place(a, mesh, PartitionSpec(POINTS)) for a in points]
     data = [_place(a, mesh, PartitionSpec()) for a in (z, y, u)]
     params = _fit_points(config, *data, *sharded, batch_size=batch_size, mesh=mesh, stop_rows=stop_rows)
@@ -273,6 +333,7 @@ def predict_many(
     predicted ``chunk_size`` at a time (``"auto"``: from the memory model; ``None``: all at
     once), which bounds the memory of many samples; the numbers depend on it only through
     float32 rounding (another vmap width)."""
+    config = shared_config(config)
     mesh = point_mesh(devices)
     n = jax.tree.leaves(params)[0].shape[0]
     batch_size, chunk_size = _plan(config, mesh, n, z, u, params.n_outputs, batch_size, chunk_size, fit=False)
@@ -321,6 +382,8 @@ def evaluate(
     batch_size: _Size = "auto",
     devices: int | None = None,
     chunk_size: _Size = "auto",
+    ridges=None,
+    spread_scales=None,
 ) -> dict:
     """Fit and score ``config`` at every sweep point.
 
@@ -329,6 +392,7 @@ def evaluate(
       train_masks: (P, trials) bool, each point's training trials (the rest its test set). keys: (P,).
       levels: (trials,) depth levels. val_masks: (P, trials) early-stopping trials (``None``: a sample split).
       batch_size, devices, chunk_size: as :func:`fit_many` and :func:`predict_many` (``"auto"``: memory model).
+      ridges, spread_scales: (P,) per-point settings, as :func:`fit_many`.
 
     Returns:
       A dict of NumPy arrays with leading axis ``P``: the :func:`fuzzyjax.metrics.summary` entries over all
@@ -342,6 +406,8 @@ def evaluate(
     shapes = dict(z=(trials, t, None), u=(trials, t, None), y_train=(trials, t, m), y_test=(trials, t, None))
     shapes |= dict(train_masks=(p, trials), keys=(p,), levels=(trials,))
     _check_shapes(shapes if val_masks is None else shapes | dict(val_masks=(p, trials)), locals())
+    settings = _point_settings(config, p, ridges, spread_scales, jnp.result_type(z))
+    config = shared_config(config)
     mesh = point_mesh(devices)
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)
@@ -354,16 +420,30 @@ def evaluate(
     # pad the points once: fit, predict and score all work on the padded, sharded rows
     idx = _pad_index(n, mesh)
     masks, val, keys = masks[idx], val[idx], keys[idx]
+    ridges, spread_scales = (a[idx] for a in settings)
     # (P, trials * T): a sample counts if its trial does
     weights, val_weights = np.repeat(masks - val, t, axis=1), np.repeat(val, t, axis=1)
     stop_rows = _stop_rows(config, weights, val_weights, keys)
     rows = PartitionSpec(POINTS)
-    weights, val_weights, keys, test = (_place(a, mesh, rows) for a in (weights, val_weights, keys, 1.0 - masks))
+    weights, val_weights, keys, ridges, spread_scales, test = (
+        _place(a, mesh, rows) for a in (weights, val_weights, keys, ridges, spread_scales, 1.0 - masks)
+    )
     zf, uf, yf, y_test = (
         _place(a, mesh, PartitionSpec()) for a in (flat(z), flat(u), flat(y_train), np.asarray(y_test))
     )
     params = _fit_points(
-        config, zf, yf, uf, weights, val_weights, keys, batch_size=batch_size, mesh=mesh, stop_rows=stop_rows
+        config,
+        zf,
+        yf,
+        uf,
+        weights,
+        val_weights,
+        keys,
+        ridges,
+        spread_scales,
+        batch_size=batch_size,
+        mesh=mesh,
+        stop_rows=stop_rows,
     )
     pred = _predict_points(config, params, zf, uf, batch_size=batch_size, chunk_size=chunk_size, mesh=mesh)
     level_values = np.unique(levels)

@@ -200,6 +200,50 @@ def test_vmapped_sweep_equals_separate_fits(tiny_sweep):
             np.testing.assert_allclose(res[f"level{k}/rrmse"][p], want, rtol=2e-3, atol=1e-6)
 
 
+def test_per_point_ridges_and_widths_equal_fits_with_those_settings_and_share_one_program(tiny_sweep):
+    import dataclasses
+
+    from fuzzyjax import sweep
+    from fuzzyjax.fit import fit_point
+
+    rep = dataclasses.replace
+    z, u, y, levels, masks, keys, base = tiny_sweep
+    cfg = model_spec("pfmb", base).config
+    flat, weights = _flat_points(z, masks)
+    zero = jnp.zeros_like(weights)
+    ridges, widths = [1e-3, 1e-1, 1e-3, 1e-1], [0.5, 2.0, 2.0, 0.5]
+    args = (flat(z), flat(y), flat(u), weights, zero, keys)
+    got = fit_many(cfg, *args, batch_size=2, ridges=ridges, spread_scales=widths)
+    programs = sweep._fit_points._cache_size()
+    other = fit_many(cfg, *args, batch_size=2, ridges=ridges[::-1], spread_scales=[2.0, 0.5, 0.5, 2.0])
+    assert sweep._fit_points._cache_size() == programs  # other settings, the same program
+    single = jax.jit(fit_point, static_argnames=("config",))
+    for i, (ridge, width) in enumerate(zip(ridges, widths)):
+        c = rep(cfg, lstsq=rep(cfg.lstsq, ridge=ridge), clustering=rep(cfg.clustering, spread_scale=width))
+        ref, _ = single(flat(z), flat(y), flat(u), weights[i], zero[i], keys[i], config=c)
+        for a, b in zip(jax.tree_util.tree_leaves(ref), jax.tree_util.tree_leaves(got)):
+            np.testing.assert_allclose(b[i], a, rtol=2e-3, atol=2e-4)
+    # the settings act: swapped widths (4x apart) move every point's widths
+    moved = np.abs(np.asarray(got.raw_sigma) - np.asarray(other.raw_sigma))
+    assert np.all(moved.max(axis=tuple(range(1, moved.ndim))) > 0.1)
+
+
+def test_per_point_settings_refuse_bad_values_naming_the_argument(tiny_sweep):
+    import dataclasses
+
+    z, u, y, levels, masks, keys, base = tiny_sweep
+    cfg = model_spec("pfmb", base).config
+    flat, w = _flat_points(z, masks)
+    args = (flat(z), flat(y), flat(u), w, jnp.zeros_like(w), keys)
+    with pytest.raises(ValueError, match=r"^ridges: must be 4 finite values > 0 \(one per point\), got shape \(3,\)$"):
+        fit_many(cfg, *args, ridges=[1e-3] * 3)
+    with pytest.raises(ValueError, match=r"^spread_scales: must be 4 finite values > 0"):
+        evaluate(cfg, z, u, y, y, masks, keys, levels, spread_scales=[1.0, 0.0, 1.0, 1.0])
+    several = dataclasses.replace(cfg, lstsq=dataclasses.replace(cfg.lstsq, ridge=(1e-3, 1e-1)))
+    with pytest.raises(ValueError, match=r"^ridges: config\.lstsq lists several penalty strengths"):
+        fit_many(several, *args, ridges=[1e-3] * 4)
+
+
 def test_fuzzy_models_beat_lkv_paper_on_a_cubic_spring(tiny_sweep):
     z, u, y, levels, masks, keys, base = tiny_sweep
     lkv_paper, it2 = (
@@ -283,7 +327,7 @@ def test_selection_finds_the_hunt_crossley_exponent():
     assert [c["exponent"] for c, _ in cands] == list(sel.exponents)
     assert all("exponent" not in c for c, _ in candidates(model_spec("kv", spec.config), sel))
     keys = jax.random.split(jax.random.key(0), 1)
-    cv = [_cv_mse(c, z, u, y, masks, levels, keys, sel, "auto", None)[0] for _, c in cands]
+    cv = _cv_mse([c for _, c in cands], z, u, y, masks, levels, keys, sel, "auto", None)[:, 0]
     assert sel.exponents[int(np.argmin(cv))] == 1.75
 
 
@@ -298,7 +342,7 @@ def _recorded(calls, name, real, config, *args, **kwargs):
 def selected_t1(tiny_sweep):
     """One point (a training trial per level: 3 folds of one trial each) of ``t1_tuned`` selected
     over two widths at a radius whose fold fits get two rule counts, LS only; with the calls to
-    fit_many and evaluate. (Every candidate and rule count compiles its own programs: few of them.)"""
+    fit_many and evaluate. (Every degree and rule count compiles its own programs: few of them.)"""
     import functools
 
     from fuzzyjax.force import select as force_select
@@ -370,17 +414,12 @@ def test_radius_rule_counts_are_subtractive_on_each_fit_s_own_training_trials(se
     assert point["chosen"]["radius"] == 1.0
     assert point["n_rules"] == refit and point["candidate_n_rules"] == [refit, refit]
     assert sorted(point["cv_n_rules"]) == folds
-    # fits of one count are one call: per candidate one fit_many per distinct fold count (the 3
-    # fold fits in all) and one evaluate of the refit
-    for cand in point["candidates"]:
-        mine = [
-            (name, cfg.clustering.n_rules, n)
-            for name, cfg, n in s["calls"]
-            if cfg.clustering.spread_scale == cand["width"]
-        ]
-        fits = [(n_rules, n) for name, n_rules, n in mine if name == "fit_many"]
-        assert sorted(n_rules for n_rules, _ in fits) == sorted(set(folds)) and sum(n for _, n in fits) == 3
-        assert [(n_rules, n) for name, n_rules, n in mine if name == "evaluate"] == [(refit, 1)]
+    # fits of one count are one call for both widths: one fit_many per distinct fold count (the 3
+    # fold fits of each width in all) and one evaluate of both refits
+    calls = [(name, cfg.clustering.n_rules, n) for name, cfg, n in s["calls"]]
+    fits = [(n_rules, n) for name, n_rules, n in calls if name == "fit_many"]
+    assert sorted(n_rules for n_rules, _ in fits) == sorted(set(folds)) and sum(n for _, n in fits) == 3 * 2
+    assert [(n_rules, n) for name, n_rules, n in calls if name == "evaluate"] == [(refit, 2)]
 
 
 def test_rule_counts_follow_the_radius_and_the_cap(tiny_sweep):
@@ -418,8 +457,8 @@ def test_every_candidates_test_scores_equal_a_separate_evaluate(selected_t1):
         ref = evaluate(
             cfg, s["z"], pfmb.signal_of(s["u"]), s["y"], s["y"], s["mask"], s["keys"], s["levels"], devices=1
         )
-        for k, v in got.items():
-            assert v == pytest.approx(float(ref[k][0]), rel=1e-6), (cand, k)
+        for k, v in got.items():  # both candidates' refits are one batch of 2 here: float32 reassociation
+            assert v == pytest.approx(float(ref[k][0]), rel=1e-5), (cand, k)
 
 
 def test_test_trial_targets_never_change_a_choice(selected_t1):

@@ -58,7 +58,10 @@ def test_fit_bytes_within_stated_factor_of_compiled(name, n, rules, degree, batc
     w = jnp.ones((batch, n))
     keys = jax.random.split(jax.random.key(0), batch)
     su = spec.signal_of(u)
-    compiled = sweep._fit_points.lower(spec.config, z, y, su, w, 0 * w, keys, batch_size=batch, mesh=None).compile()
+    settings = [jnp.full(batch, v) for v in (1e-3, 1.0)]  # the per-point ridge and width
+    compiled = sweep._fit_points.lower(
+        sweep.shared_config(spec.config), z, y, su, w, 0 * w, keys, *settings, batch_size=batch, mesh=None
+    ).compile()
     temp = compiled.memory_analysis().temp_size_in_bytes
     c = spec.config
     strengths = len(c.lstsq.strengths(c.model.degree))

@@ -1,9 +1,11 @@
 """Per-point model selection for the force protocols: K-fold cross-validation grouped by trial
 inside each sweep point's training trials, so that no test trial ever chooses a setting.
 
-For every candidate (degree x ridge, where the model has them; x membership width for
-``t1_tuned``; x subtractive-clustering radius for the fuzzy models when ``select.radii`` is set)
-all points x folds are one :func:`fuzzyjax.sweep.fit_many` per rule count; each point then keeps
+Every candidate (degree x ridge, where the model has them; x membership width for ``t1_tuned``;
+x subtractive-clustering radius for the fuzzy models when ``select.radii`` is set) is fitted on
+all points x folds; ridge and width are per-fit arrays of one program
+(:func:`fuzzyjax.sweep.shared_config`), so the fold fits of all candidates of one degree and rule
+count are one :func:`fuzzyjax.sweep.fit_many`, and their refits one ``evaluate``. Each point keeps
 the candidate with the lowest pooled held-out MSE, and its test scores are those of that
 candidate fitted on all its training trials (:func:`fuzzyjax.sweep.evaluate`). Folds are
 stratified over the depth levels; early stopping inside a fold holds out whole trials of the
@@ -34,13 +36,13 @@ from fuzzyjax.fit import initial_centres, stage_keys
 from fuzzyjax.force.config import ForceSelectConfig
 from fuzzyjax.force.data import validation_masks, validation_split
 from fuzzyjax.force.models import LINEAR_MODELS, ModelSpec
-from fuzzyjax.sweep import evaluate, fit_many, predict_many, to_host
+from fuzzyjax.sweep import evaluate, fit_many, one_strength, predict_many, shared_config, to_host
 
 logger = logging.getLogger(__name__)
 
 TEST_SCORES = ("rmse", "srmse", "smae", "nrmse")  # the per-candidate test scores of the report
 # XLA:CPU maps memory for every program it compiles and the jit caches keep them all: a selection
-# compiles a fit and a prediction per candidate and rule count (about 1000 mappings a pair for
+# compiles a fit and a prediction per degree and rule count (about 1000 mappings a pair for
 # it2pfmbl, measured), and over radii they reach Linux's vm.max_map_count (65530) within one small
 # compare, where compiling fails ("LLVM ERROR: Unable to allocate section memory"). Past this share
 # of the limit the caches are dropped between candidates; a later call compiles its programs again.
@@ -145,65 +147,88 @@ def _cv_rows(train_masks, levels, keys, sel: ForceSelectConfig, t: int):
     return np.stack(rows_w), np.stack(rows_v), held, jax.numpy.stack(row_keys)
 
 
+def _groups(cands: list[ModelSpec], rules: list[np.ndarray]) -> dict[ModelSpec, list[tuple[int, int]]]:
+    """The fits ``(candidate, row)`` of every candidate ``cands[c]`` with ``rules[c][row]`` rules,
+    grouped by the program they share: candidates that differ in ridge, width or radius only
+    (:func:`fuzzyjax.sweep.shared_config`), at one rule count, are one call."""
+    out: dict[ModelSpec, list[tuple[int, int]]] = {}
+    for c, (cand, counts) in enumerate(zip(cands, rules)):
+        for row, n_rules in enumerate(counts):
+            key = dataclasses.replace(cand, config=shared_config(_with_rules(cand.config, n_rules)))
+            out.setdefault(key, []).append((c, row))
+    return out
+
+
+def _settings(cands: list[ModelSpec], members: np.ndarray) -> dict:
+    """``fit_many``'s per-fit ``ridges`` (where the configs have one strength) and ``spread_scales``
+    of the candidates ``members: (R,)``."""
+    configs = [cands[c].config for c in members]
+    ridges = [cfg.lstsq.strengths(cfg.model.degree)[0][0] for cfg in configs] if one_strength(configs[0]) else None
+    return {"ridges": ridges, "spread_scales": [cfg.clustering.spread_scale for cfg in configs]}
+
+
 def _cv_mse(
-    spec: ModelSpec, z, u, y, train_masks, levels, keys, sel: ForceSelectConfig, batch_size, devices, rules=None
-):
-    """Pooled held-out MSE ``(P,)`` of ``spec`` at every point (grouped, stratified folds);
-    ``rules: (R,)`` the rule count of each fold fit (``None``: :func:`rule_counts`)."""
-    u = spec.signal_of(u)
+    cands: list[ModelSpec], z, u, y, train_masks, levels, keys, sel: ForceSelectConfig, batch_size, devices, rules=None
+) -> np.ndarray:
+    """Pooled held-out MSE ``(C, P)`` of every candidate at every point (grouped, stratified
+    folds); ``rules``: per candidate the rule count ``(R,)`` of each fold fit (``None``:
+    :func:`rule_counts`). The fold fits of all candidates sharing a program are one call."""
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)
     weights, val_weights, held, row_keys = _cv_rows(train_masks, levels, keys, sel, t)
     if rules is None:
-        rules = rule_counts(spec.config, flat(z), weights + val_weights, row_keys)
-    pred = None
-    for n_rules in np.unique(rules):
-        rows = np.flatnonzero(rules == n_rules)
-        config = _with_rules(spec.config, n_rules)
+        rules = [rule_counts(c.config, flat(z), weights + val_weights, row_keys) for c in cands]
+    err = np.zeros((len(cands), len(held), trials))
+    for shared, members in _groups(cands, rules).items():
+        which, rows = (np.array(a) for a in zip(*members))
+        signal = flat(shared.signal_of(u))
         params = fit_many(
-            config,
+            shared.config,
             flat(z),
             flat(y),
-            flat(u),
+            signal,
             weights[rows],
             val_weights[rows],
             row_keys[rows],
             batch_size=batch_size,
             devices=devices,
+            **_settings(cands, which),
         )
-        part = to_host(predict_many(config, params, flat(z), flat(u), batch_size=batch_size, devices=devices))
-        if pred is None:
-            pred = np.zeros((len(held), *part.shape[1:]), part.dtype)
-        pred[rows] = part
-    assert pred is not None
-    sse, count = np.zeros(len(train_masks)), np.zeros(len(train_masks))
-    err = np.square(pred.reshape(len(held), trials, t, -1) - np.asarray(y)[None]).mean(-1).sum(-1)  # (rows, trials)
+        pred = to_host(predict_many(shared.config, params, flat(z), signal, batch_size=batch_size, devices=devices))
+        err[which, rows] = np.square(pred.reshape(len(rows), trials, t, -1) - np.asarray(y)[None]).mean(-1).sum(-1)
+    sse, count = np.zeros((len(cands), len(train_masks))), np.zeros(len(train_masks))
     for row, (p, trial_sel) in enumerate(held):
-        sse[p] += err[row, trial_sel].sum()
+        sse[:, p] += err[:, row, trial_sel].sum(-1)
         count[p] += trial_sel.sum() * t
     return sse / count
 
 
-def _evaluate_by_rules(config: FitConfig, rules, z, u, y_train, y_test, train_masks, keys, levels, val_masks, **kw):
-    """:func:`fuzzyjax.sweep.evaluate` of ``config`` with ``rules[p]`` rules at point ``p``: one
-    call per distinct count, the results put back in point order."""
-    out: dict[str, np.ndarray] = {}
-    for n_rules in np.unique(rules):
-        rows = np.flatnonzero(rules == n_rules)
+def _evaluate_refits(
+    cands: list[ModelSpec], rules: list[np.ndarray], z, u, y_train, y_test, train_masks, keys, levels, val_masks, **kw
+):
+    """:func:`fuzzyjax.sweep.evaluate` of every candidate ``cands[c]`` with ``rules[c][p]`` rules
+    at point ``p``: one call per shared program (:func:`_groups`), the results put back per
+    candidate in point order."""
+    out: list[dict[str, np.ndarray]] = [{} for _ in cands]
+    for shared, members in _groups(cands, rules).items():
+        which, points = (np.array(a) for a in zip(*members))
         res = evaluate(
-            _with_rules(config, n_rules),
+            shared.config,
             z,
-            u,
+            shared.signal_of(u),
             y_train,
             y_test,
-            train_masks[rows],
-            keys[rows],
+            train_masks[points],
+            keys[points],
             levels,
-            val_masks=val_masks[rows],
+            val_masks=val_masks[points],
             **kw,
+            **_settings(cands, which),
         )
         for k, v in res.items():
-            out.setdefault(k, np.zeros((len(rules), *v.shape[1:]), v.dtype))[rows] = v
+            for c in np.unique(which):
+                mine = which == c
+                out[c].setdefault(k, np.zeros((len(rules[c]), *v.shape[1:]), v.dtype))[points[mine]] = v[mine]
     return out
 
 
@@ -246,7 +271,6 @@ def evaluate_selected(
     rows_w, rows_v, held, row_keys = _cv_rows(train_masks, levels, keys, sel, t)
     refit_w = np.repeat(np.asarray(train_masks, np.float32), t, axis=1)
     counts: dict = {}  # radius -> (fold fits' counts (R,), refits' counts (P,)): the count reads no degree or ridge
-    cv, scores, cv_rules, refit_rules = [], [], [], []
     for settings, cand in cands:
         radius = settings.get("radius")
         if radius not in counts:
@@ -264,28 +288,26 @@ def evaluate_selected(
                     np.unique(counts[radius][0]).tolist(),
                     np.unique(counts[radius][1]).tolist(),
                 )
-        fold_n, refit_n = counts[radius]
-        cv.append(_cv_mse(cand, z, u, y_train, train_masks, levels, keys, sel, batch_size, devices, rules=fold_n))
-        scores.append(
-            _evaluate_by_rules(
-                cand.config,
-                refit_n,
-                z,
-                cand.signal_of(u),
-                y_train,
-                y_test,
-                np.asarray(train_masks),
-                keys,
-                levels,
-                val_masks,
-                batch_size=batch_size,
-                devices=devices,
-            )
-        )
-        cv_rules.append(fold_n)
-        refit_rules.append(refit_n)
-        _release_programs()
-    cv = np.stack(cv)  # (C, P)
+    cv_rules = [counts[s.get("radius")][0] for s, _ in cands]
+    refit_rules = [counts[s.get("radius")][1] for s, _ in cands]
+    specs = [c for _, c in cands]
+    cv = _cv_mse(specs, z, u, y_train, train_masks, levels, keys, sel, batch_size, devices, rules=cv_rules)
+    _release_programs()
+    scores = _evaluate_refits(
+        specs,
+        refit_rules,
+        z,
+        u,
+        y_train,
+        y_test,
+        np.asarray(train_masks),
+        keys,
+        levels,
+        val_masks,
+        batch_size=batch_size,
+        devices=devices,
+    )
+    _release_programs()
     pick = np.argmin(cv, axis=0)
     chosen = {k: np.stack([s[k] for s in scores])[pick, np.arange(len(pick))] for k in scores[0]}
     point_of_row = np.array([p for p, _ in held])
