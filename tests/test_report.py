@@ -50,6 +50,15 @@ def compare_results():
 PRESSES = report.Presses(LEVELS, np.linspace(-0.04, 0.04, 2 * TRIALS).reshape(TRIALS, 2), (0.12, 0.08))
 
 
+def test_compare_selection_table_counts_the_chosen_settings_and_rules(compare_results, tmp_path):
+    picks = [({"degree": 1, "radius": 0.7}, 9), ({"degree": 0, "radius": 0.7}, 12), ({"degree": 1, "radius": 1.0}, 3)]
+    selection = {"it2pfmbl/clean": [{"seed": s, "chosen": c, "n_rules": n} for s, (c, n) in enumerate(picks)]}
+    written = report.write_compare(tmp_path, compare_results, {}, PRESSES, selection=selection)
+    assert written.tables[-1] == "selection"
+    table = (tmp_path / "tables" / "selection.md").read_text()
+    assert "| it2pfmbl | clean | degree 0 (1), 1 (2); radius 0.7 (2), 1 (1) | 9 [3, 12] |" in table.splitlines()
+
+
 def test_compare_writes_axes_depth_trials_and_error_map(compare_results, tmp_path):
     written = report.write_compare(tmp_path, compare_results, {}, PRESSES)
     assert written.tables == ["summary", "paired", "axes", "depth"]

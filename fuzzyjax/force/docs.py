@@ -29,7 +29,7 @@ FIGURES = "figures"
 #: The tables each protocol writes, by ``run.json``'s ``protocol`` (``figures`` besides, for all).
 TABLES = {
     "fewshot": ("fewshot", "paired"),
-    "compare": ("summary", "paired", "axes", "depth"),
+    "compare": ("summary", "paired", "axes", "depth", "selection"),
     "intervals": ("intervals",),
     "partner": ("test", "paired", "validation", "tuning", "trajectory"),
     "partner_study": ("study", "study_paired"),

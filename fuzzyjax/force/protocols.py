@@ -232,7 +232,7 @@ def run_compare(cfg: CompareConfig, command: str | None = None) -> dict:
         arrays = {f"{c}::{k}": v for c, res in results[name].items() for k, v in res.items()}
         store.save(name, arrays, {"seconds": timing[name], "chosen": mine, "device": _device()})
         logger.info("compare: %s: %d fits in %.1f s", name, 2 * cfg.seeds, timing[name])
-    written = report.write_compare(out_dir, results, timing, _presses(trials))
+    written = report.write_compare(out_dir, results, timing, _presses(trials), selection=chosen)
     if chosen:
         report.write_selection(out_dir, _selection(chosen, [{"seed": s} for s in range(cfg.seeds)]))
     _finish(out_dir, "compare", start, command, written, timing)

@@ -333,13 +333,17 @@ def paired(results: dict, metric: str = "srmse", confidence: float = 0.95) -> di
     return pair | ({"axes": axes} if axes else {})
 
 
-def write_compare(out_dir: Path, results: dict, timing: dict, presses: Presses | None = None) -> Written:
+def write_compare(
+    out_dir: Path, results: dict, timing: dict, presses: Presses | None = None, selection: dict | None = None
+) -> Written:
     """``summary.csv`` (:func:`table_rows`), ``summary.json`` (``{model: {srmse_mean, ...}}``, models
     only: SRMSE and SMAE, per axis, RRMSE overall and per depth; ``robust_`` for the corrupted
     training forces), ``paired.json`` (:func:`paired`: the IT2 model against each baseline, NaN as
     ``null``), ``timing.json``, ``summary.md`` (every table of :func:`compare_tables`), ``compare.png``; with
     ``presses`` and per-trial errors in the results (``rmse_trial``), ``trials.csv``
-    (:func:`write_trials`) and ``error_map.png`` (:func:`fuzzyjax.force.figures.plot_error_map`)."""
+    (:func:`write_trials`) and ``error_map.png`` (:func:`fuzzyjax.force.figures.plot_error_map`); with the
+    ``selection`` (``{"<model>/<condition>": [point entry]}`` of
+    :func:`fuzzyjax.force.select.evaluate_selected`) its table ``selection`` (:func:`selection_markdown`)."""
     rows = table_rows(results)
     with open(out_dir / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
@@ -359,6 +363,8 @@ def write_compare(out_dir: Path, results: dict, timing: dict, presses: Presses |
     (out_dir / "paired.json").write_text(json.dumps(_json_safe(pair), indent=2))
     (out_dir / "timing.json").write_text(json.dumps(timing, indent=2))
     tables = compare_tables(rows, pair, seeds=_seed_count(results))
+    if selection:
+        tables["selection"] = selection_markdown(selection)
     (out_dir / "summary.md").write_text("\n".join(tables.values()))
     plot_compare(rows, out_dir / "compare.png")
     figs = {"compare.png": "SRMSE and SMAE per depth at the comparison fraction (mean ± std over seeds)"}
@@ -394,6 +400,33 @@ def compare_tables(rows: list[dict], pair: dict, seeds: int | None = None) -> di
     if "rrmse_mean" in rows[0]:
         out["depth"] = _depth_markdown(rows, over)
     return out
+
+
+def selection_markdown(selection: dict) -> str:
+    """Table of the settings the grouped CV chose, per model and condition over the points (seeds):
+    every value of every setting with the number of points that chose it, and the rule count of the
+    chosen candidates' refits (median and range). ``selection``: ``{"<model>/<condition>": [point
+    entry with "chosen" and "n_rules"]}``."""
+    lines = [
+        "Settings chosen by the grouped cross-validation inside each seed's training trials: every value "
+        "chosen (in how many seeds), and the rule count of the chosen refit, median [min, max].",
+        "",
+        "| model | condition | chosen (seeds) | rules |",
+        "|---|---|---|---|",
+    ]
+    for key, points in selection.items():
+        model, cond = key.split("/")
+        counts: dict[str, dict] = {}
+        for pt in points:
+            for k, v in pt["chosen"].items():
+                counts.setdefault(k, {}).setdefault(v, 0)
+                counts[k][v] += 1
+        chosen = "; ".join(
+            f"{k} " + ", ".join(f"{v:g} ({n})" for v, n in sorted(by.items())) for k, by in counts.items()
+        )
+        rules = np.array([pt["n_rules"] for pt in points])
+        lines.append(f"| {model} | {cond} | {chosen} | {np.median(rules):g} [{rules.min()}, {rules.max()}] |")
+    return "\n".join(lines) + "\n"
 
 
 def _cell(r: dict, m: str, scale: float = 1.0, digits: int = 1) -> str:
