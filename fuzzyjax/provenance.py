@@ -62,10 +62,12 @@ def run_record(
     tables: list[str] | tuple[str, ...] = (),
     figures: dict[str, str] | None = None,
     reused: dict[str, float] | None = None,
+    reused_on: dict[str, str] | None = None,
 ) -> dict:
     """The contents of ``run.json`` (module docstring) for a run that took ``wall_s`` seconds;
     ``command`` defaults to :func:`command_line`; ``reused``: ``{model: seconds}`` of the models an
-    interrupted earlier try finished (``OUTPUT/partial/``), whose time ``wall_s`` leaves out."""
+    interrupted earlier try finished (``OUTPUT/partial/``), whose time ``wall_s`` leaves out, and
+    ``reused_on``: ``{model: device}`` where that try ran (a try may have run on another machine)."""
     import jax
 
     from fuzzyjax.version import __version__
@@ -88,6 +90,7 @@ def run_record(
         "tables": list(tables),
         "figures": dict(figures or {}),
         "reused_s": dict(reused or {}),
+        "reused_on": dict(reused_on or {}),
     }
 
 
@@ -128,7 +131,12 @@ def provenance_line(record: dict) -> str:
     duration = lambda t: f"{t / 60:.1f} min" if t >= 120 else f"{t:.0f} s"
     wall_text = duration(float(record.get("wall_s", float("nan")))) + " wall"
     if reused := record.get("reused_s"):
-        wall_text += f" (and {duration(sum(reused.values()))} in earlier tries: {', '.join(reused)})"
+        where = record.get("reused_on") or {}
+        by_device: dict[str | None, list[str]] = {}
+        for name in reused:
+            by_device.setdefault(where.get(name), []).append(name)
+        parts = [", ".join(names) + ("" if dev is None else f" on {dev}") for dev, names in by_device.items()]
+        wall_text += f" (and {duration(sum(reused.values()))} in earlier tries: {'; '.join(parts)})"
     return (
         f"*Run: fuzzyjax {record.get('fuzzyjax_version', '?')}, {source}, {date}, jax {record.get('jax_version', '?')} "
         f"on {device}; {wall_text}; `{record.get('command', '?')}`.*"

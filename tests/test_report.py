@@ -244,6 +244,11 @@ def test_run_record_and_its_provenance_line(tmp_path):
     # a run that reused models of an interrupted try names them and their time beside its own
     again = provenance.run_record("compare", 5.0, "c", [], {}, reused={"ts": 600.0, "pfmb": 1380.0})
     assert "5 s wall (and 33.0 min in earlier tries: ts, pfmb);" in provenance.provenance_line(again)
+    # and where they ran, when the try recorded it
+    on = {"ts": "gpu (NVIDIA H200)", "pfmb": "cpu (cpu)"}
+    moved = provenance.run_record("compare", 5.0, "c", [], {}, reused={"ts": 600.0, "pfmb": 1380.0}, reused_on=on)
+    want = "(and 33.0 min in earlier tries: ts on gpu (NVIDIA H200); pfmb on cpu (cpu));"
+    assert want in provenance.provenance_line(moved)
     assert provenance.command_line(["/usr/bin/fuzzyjax", "compare", "a b.yaml"]) == "fuzzyjax compare 'a b.yaml'"
 
 

@@ -88,8 +88,9 @@ def _finish(
 ) -> None:
     """``run.json`` of a finished protocol; ``timing`` (``timing.json``'s) names the models it reused."""
     timing = timing or {}
-    reused = {name: timing[name] for name in timing.get("reused", {})}
-    record = run_record(protocol, time.perf_counter() - t0, command, written.tables, written.figures, reused)
+    reused_on = timing.get("reused", {})
+    reused = {name: timing[name] for name in reused_on}
+    record = run_record(protocol, time.perf_counter() - t0, command, written.tables, written.figures, reused, reused_on)
     write_run(out_dir, record)
 
 
