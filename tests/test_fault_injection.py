@@ -109,13 +109,32 @@ def test_sigkill_at_any_moment_then_resume_ends_bit_identical(reference, cache, 
     assert len(list(cache.iterdir())) > 50  # the program cached what it compiled (fuzzyjax.cli.compile_cache)
 
 
+def _handler_installed(pid: int) -> bool:
+    """Whether process ``pid`` holds the wakeup pipe of :func:`fuzzyjax.cli.interrupt.exit_on_interrupt`
+    (its two ends beside the stderr pipe). Before that, Python is still importing, and a SIGINT there
+    is an ordinary ``KeyboardInterrupt``. Without ``/proc``: ``True``."""
+    fds = Path(f"/proc/{pid}/fd")
+    if not fds.is_dir():
+        return True
+    try:
+        links = [os.readlink(fd) for fd in fds.iterdir()]
+    except OSError:  # an fd closed while listing
+        return False
+    return sum(link.startswith("pipe:") for link in links) >= 3
+
+
 def _interrupt_when(argv: list[str], ready: Path | None, delay: float, cache: Path) -> tuple[int, str, float]:
     """Start ``fuzzyjax`` ``argv``, send SIGINT ``delay`` s after the path ``ready`` appears (``None``:
-    after the start), and return (exit code, stderr, seconds from the signal to the exit)."""
+    after the program installed its Ctrl-C handler), and return (exit code, stderr, seconds from the
+    signal to the exit)."""
     env = _env(cache)
-    proc = subprocess.Popen([sys.executable, "-m", "fuzzyjax.cli", *argv], env=env, stderr=subprocess.PIPE, text=True)
+    cmd = [sys.executable, "-m", "fuzzyjax.cli", *argv]
+    # stderr its only pipe, so that the handler's two are told apart
+    proc = subprocess.Popen(
+        cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     deadline = time.monotonic() + 120
-    while ready is not None and not ready.exists():
+    while not (_handler_installed(proc.pid) if ready is None else ready.exists()):
         assert proc.poll() is None and time.monotonic() < deadline, "the program ended before it got there"
         time.sleep(0.05)
     time.sleep(delay)

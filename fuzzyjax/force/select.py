@@ -45,7 +45,7 @@ TEST_SCORES = ("rmse", "srmse", "smae", "nrmse")  # the per-candidate test score
 # compiles a fit and a prediction per degree and rule count (about 1000 mappings a pair for
 # it2pfmbl, measured), and over radii they reach Linux's vm.max_map_count (65530) within one small
 # compare, where compiling fails ("LLVM ERROR: Unable to allocate section memory"). Past this share
-# of the limit the caches are dropped between candidates; a later call compiles its programs again.
+# of the limit the caches are dropped between calls; a later call compiles its programs again.
 MAPPINGS_SHARE = 0.6
 
 
@@ -196,6 +196,7 @@ def _cv_mse(
         )
         pred = to_host(predict_many(shared.config, params, flat(z), signal, batch_size=batch_size, devices=devices))
         err[which, rows] = np.square(pred.reshape(len(rows), trials, t, -1) - np.asarray(y)[None]).mean(-1).sum(-1)
+        _release_programs()
     sse, count = np.zeros((len(cands), len(train_masks))), np.zeros(len(train_masks))
     for row, (p, trial_sel) in enumerate(held):
         sse[:, p] += err[:, row, trial_sel].sum(-1)
@@ -229,6 +230,7 @@ def _evaluate_refits(
             for c in np.unique(which):
                 mine = which == c
                 out[c].setdefault(k, np.zeros((len(rules[c]), *v.shape[1:]), v.dtype))[points[mine]] = v[mine]
+        _release_programs()
     return out
 
 
@@ -292,7 +294,6 @@ def evaluate_selected(
     refit_rules = [counts[s.get("radius")][1] for s, _ in cands]
     specs = [c for _, c in cands]
     cv = _cv_mse(specs, z, u, y_train, train_masks, levels, keys, sel, batch_size, devices, rules=cv_rules)
-    _release_programs()
     scores = _evaluate_refits(
         specs,
         refit_rules,
@@ -307,7 +308,6 @@ def evaluate_selected(
         batch_size=batch_size,
         devices=devices,
     )
-    _release_programs()
     pick = np.argmin(cv, axis=0)
     chosen = {k: np.stack([s[k] for s in scores])[pick, np.arange(len(pick))] for k in scores[0]}
     point_of_row = np.array([p for p, _ in held])
