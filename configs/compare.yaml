@@ -17,8 +17,8 @@ select:                            # each seed's settings by 3-fold CV grouped b
   # its own training samples (at most clustering.max_rules); null keeps the fixed n_rules. On
   # training trials only (pressing_small, fraction 0.5, 2 seeds) radii up to 0.6 gave max_rules
   # (12) in every fit and 0.7 / 1.0 / 1.3 gave 7-12 / 2-6 / 1-2 rules, so [0.7, 1.0, 1.3] is the
-  # list to try. Each rule count compiles its own fits: on the 2-core CPU that list made a small
-  # compare 7x slower, so it is off here (docs/performance.md).
+  # list to try. Each rule count compiles its own fits: it2pfmbl took 2.8x as long on the 2-core
+  # CPU with that list, so it is off here (docs/results.md, "Rule counts by subtractive clustering").
   radii: null
   val_trials: 0.2                  # training trials that stop a fit early
 robustness:                        # corruption of the training forces only
