@@ -106,6 +106,26 @@ def test_bad_config_is_one_line_and_exit_code_2(kind, data_path, tmp_path, capsy
     assert not (tmp_path / "run").exists()  # refused before any work
 
 
+def test_the_program_turns_mujoco_rendering_off_unless_the_user_set_it(monkeypatch, capsys):
+    import os
+    import subprocess
+    import sys
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    assert os.environ["MUJOCO_GL"] == "disable"
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    assert os.environ["MUJOCO_GL"] == "egl"
+    # with rendering off, importing mujoco starts no glfw library probe (a Python child process)
+    code = "import mujoco, sys; print('glfw' in sys.modules)"
+    env = {**os.environ, "MUJOCO_GL": "disable"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
+
+
 def test_missing_config_file(tmp_path, capsys):
     assert cli.main(["train", str(tmp_path / "none.yaml")]) == 2
     assert one_line_error(capsys, "train").endswith("none.yaml: config file not found")

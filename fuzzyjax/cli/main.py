@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -401,6 +402,9 @@ def main(argv: list[str] | None = None) -> int:
     """The ``fuzzyjax`` program with ``argv`` (default: ``sys.argv[1:]``, and then it is the program:
     Ctrl-C ends the process at once, :mod:`fuzzyjax.cli.interrupt`, and compiled programs are cached
     on disk, :mod:`fuzzyjax.cli.compile_cache`); returns the exit code."""
+    # the program never renders: without this, importing mujoco loads glfw, whose library probe
+    # runs a Python child that prints a traceback when the program is killed meanwhile
+    os.environ.setdefault("MUJOCO_GL", "disable")
     args = build_parser().parse_args(argv)
     if argv is None:
         from fuzzyjax.cli import interrupt
