@@ -71,7 +71,7 @@ def test_two_processes_give_the_single_process_sweep(tmp_path):
         paths[name] = tmp_path / f"{name}.yaml"
         paths[name].write_text(yaml.safe_dump(config))
     # an interrupted earlier try of the distributed run, with lkv_paper finished (its partial/ kept)
-    keep = "from fuzzyjax.force.partial import Partial; Partial.clear = lambda self: None"
+    keep = "from fuzzyjax.partial import Partial; Partial.clear = lambda self: None"
     _wait(
         _sweep(
             paths["ref"], "--set", "sweep.models=[lkv_paper]", "--set", f"sweep.output={tmp_path / 'dist'}", before=keep

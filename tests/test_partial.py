@@ -1,5 +1,5 @@
 """An interrupted sweep or comparison picks up at the model it was working on
-(:mod:`fuzzyjax.force.partial`), and ends with the results of an uninterrupted run."""
+(:mod:`fuzzyjax.partial`), and ends with the results of an uninterrupted run."""
 
 import json
 
@@ -8,7 +8,7 @@ import pytest
 
 from fuzzyjax.force import protocols
 from fuzzyjax.force.config import CompareConfig, FewshotConfig
-from fuzzyjax.force.partial import Partial, fingerprint
+from fuzzyjax.partial import Partial, fingerprint
 from fuzzyjax.schema import from_dict
 
 SIMULATE = "configs/pressing_small.yaml"

@@ -1,6 +1,7 @@
 """The Robotic Partner: measures on constructed records, the jaw hysteresis, the statistics over
 seeds, learning from demonstrations and the vectorised closed loop."""
 
+import dataclasses
 import json
 
 import jax
@@ -12,14 +13,16 @@ from conftest import EXPERIMENT_LSTSQ
 
 from fuzzyjax.config import ClusteringConfig, FinetuneConfig, FitConfig
 from fuzzyjax.force.docs import TABLES
-from fuzzyjax.partner import measures, report, study, tables
+from fuzzyjax.partner import measures, protocol, report, study, tables
 from fuzzyjax.partner.config import OperatorsConfig, PartnerConfig
 from fuzzyjax.partner.policy import (
+    demo_dataset,
     demonstrations,
     draw_setup,
     episode_runner,
     fit_partner,
     jaw_hysteresis,
+    make_policy,
     moving_average,
     partner_controller,
     run_episodes,
@@ -296,8 +299,72 @@ def test_fit_partner_refuses_unknown_model():
 
 
 @pytest.fixture(scope="module")
-def tiny_run():
-    return run_partner(TINY)
+def tiny_run(tmp_path_factory):
+    return run_partner(dataclasses.replace(TINY, output=str(tmp_path_factory.mktemp("tiny"))))
+
+
+def _seed_output(figure: bool) -> dict:
+    rng = np.random.default_rng(0)
+    measures_of = lambda: {"success": rng.random(3) < 0.5, "completion_s": np.array([12.0, np.nan, 14.5])}
+    out = {
+        "seed": 3,
+        "demonstrations": {"success_rate": 1.0, "n": 12},
+        "validation": {"alone": measures_of(), "it2pfmbl": measures_of()},
+        "test": {"alone": measures_of(), "it2pfmbl": measures_of()},
+        "tuning": {"it2pfmbl": {"candidates": [{"n_rules": 8, "grip_band": [0.4, 0.7]}], "chosen": 0}},
+        "trajectory": {"it2pfmbl": {"theta_rmse_rad": 0.1, "position_rmse_mm": [1.0, 2.0, 3.0]}},
+        "wall_s": 2.5,
+    }
+    if figure:
+        out["figure"] = {"estimate": rng.random((1, 5, 3)).astype(np.float32), "theta_left": rng.random((2, 5))}
+    return out
+
+
+def test_a_finished_seed_is_read_back_as_it_was(tmp_path):
+    store = protocol._store(dataclasses.replace(TINY, output=str(tmp_path)))
+    for figure in (True, False):
+        out = _seed_output(figure)
+        protocol._save_seed(store, out)
+        back = protocol._load_seed(store, 3, keep_figure=figure)
+        assert back is not None and back.pop("device") == "cpu (cpu)"
+        records = lambda d: {k: d[k] for k in d if k not in ("validation", "test", "figure")}
+        assert back.keys() == out.keys() and records(back) == records(out)
+        for part in ("validation", "test", "figure")[: 3 if figure else 2]:
+            assert back[part].keys() == out[part].keys()
+            for k, v in out[part].items():
+                for a, b in zip(jax.tree.leaves(back[part][k]), jax.tree.leaves(v)):
+                    assert a.dtype == np.asarray(b).dtype and np.array_equal(a, b, equal_nan=True)
+    # the figure data the first seed needs is not there: run it again
+    assert protocol._load_seed(store, 3, keep_figure=True) is None and protocol._load_seed(store, 4, False) is None
+    # the output folder and the seed list do not change a seed's results; any other setting does
+    same = protocol._store(dataclasses.replace(TINY, output=str(tmp_path), seeds=(3,)))
+    assert same.load("seed_3") is not None
+    other = protocol._store(dataclasses.replace(TINY, output=str(tmp_path), episodes=4))
+    assert other.load("seed_3") is None
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_resumes_at_its_seed_and_matches_an_uninterrupted_one(tiny_run, tmp_path, monkeypatch):
+    cfg = dataclasses.replace(TINY, output=str(tmp_path))
+    real, ran = protocol.run_seed, []
+
+    def run_seed(config, scene, seed, keep_figure):
+        if seed == 1 and not ran[1:]:
+            ran.append("interrupted")
+            raise KeyboardInterrupt
+        ran.append(seed)
+        return real(config, scene, seed, keep_figure)
+
+    monkeypatch.setattr(protocol, "run_seed", run_seed)
+    with pytest.raises(KeyboardInterrupt):
+        run_partner(cfg)
+    resumed = run_partner(cfg)
+    assert ran == [0, "interrupted", 1] and set(resumed["reused"]) == {"seed_0"}
+    plain = lambda run: {k: v for k, v in report.summary(run, TINY).items() if k != "wall_s"}
+    assert json.dumps(plain(resumed)) == json.dumps(plain(tiny_run))
+    files = write_partner(tmp_path, resumed, cfg)
+    assert not (tmp_path / "partial").exists()
+    assert json.loads(files["run"].read_text())["reused_s"].keys() == {"seed_0"}
 
 
 @pytest.mark.slow
@@ -347,8 +414,10 @@ def test_tiny_study_runs_and_reads_back(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_batched_closed_loop_equals_single_episode(tiny_run, scene):
-    policy = tiny_run["seeds"][0]["models"]["it2pfmbl"]
+def test_batched_closed_loop_equals_single_episode(scene):
+    demos, eps, _ = demonstrations(TINY, scene, episode_runner(scene, "scripted", TINY), 0)
+    x, v, theta, mask = demo_dataset(demos, eps, scene, TINY.smooth_s, TINY.grip_lookahead_s)
+    policy = make_policy(fit_partner(x, v, theta, mask, "it2pfmbl", TINY.fit, 0), TINY.grip_band)
     c = TINY.operators.c
     episodes, left, _, keys = draw_setup(TINY, c, c, jax.random.key(5), 2)
     batched = run_episodes(episode_runner(scene, "partner", TINY), episodes, left, policy, keys, 6, right_batched=False)

@@ -26,10 +26,10 @@ from fuzzyjax.force.data import (
     sweep_points,
 )
 from fuzzyjax.force.models import model_spec
-from fuzzyjax.force.partial import Partial, fingerprint
 from fuzzyjax.force.report import COLUMNS, Presses
 from fuzzyjax.force.select import evaluate_selected
 from fuzzyjax.outputs import check_writable
+from fuzzyjax.partial import Partial, device, fingerprint
 from fuzzyjax.provenance import run_record, write_run, write_tables
 from fuzzyjax.schema import to_dict
 from fuzzyjax.sim.pressing.trials import Trials
@@ -65,10 +65,6 @@ def _partial(out_dir: Path, cfg, *arrays) -> Partial:
         for key in ("output", "models"):  # a model's results depend on neither
             section.pop(key, None)
     return Partial(out_dir, fingerprint(config, *arrays))
-
-
-def _device() -> str:
-    return f"{jax.default_backend()} ({jax.devices()[0].device_kind})"
 
 
 def _reused(timing: dict, name: str, meta: dict) -> None:
@@ -144,7 +140,7 @@ def run_fewshot(cfg: FewshotConfig, command: str | None = None) -> list[dict]:
                 )
             timing[name] = time.perf_counter() - t0
             if _writer():
-                store.save(name, res, {"seconds": timing[name], "chosen": chosen.get(name), "device": _device()})
+                store.save(name, res, {"seconds": timing[name], "chosen": chosen.get(name), "device": device()})
         trial_errors[name] = res["rmse_trial"]
         logger.info("fewshot: %s: %d fits in %.1f s", name, len(grid), timing[name])
         for i, (f, s) in enumerate(grid):
@@ -231,7 +227,7 @@ def run_compare(cfg: CompareConfig, command: str | None = None) -> dict:
         timing[name] = time.perf_counter() - t0
         chosen.update(mine)
         arrays = {f"{c}::{k}": v for c, res in results[name].items() for k, v in res.items()}
-        store.save(name, arrays, {"seconds": timing[name], "chosen": mine, "device": _device()})
+        store.save(name, arrays, {"seconds": timing[name], "chosen": mine, "device": device()})
         logger.info("compare: %s: %d fits in %.1f s", name, 2 * cfg.seeds, timing[name])
     written = report.write_compare(out_dir, results, timing, _presses(trials), selection=chosen)
     if chosen:

@@ -14,7 +14,8 @@ For every seed of ``seeds`` (fresh demonstrations, episodes and fits each):
    partner, on the same episodes (poses, C's style draws and keys shared by the conditions).
 
 Per-episode measures: :mod:`fuzzyjax.partner.measures`; their statistics over seeds:
-:mod:`fuzzyjax.partner.report`.
+:mod:`fuzzyjax.partner.report`. Each finished seed is kept in ``output/partial/`` (:mod:`fuzzyjax.partial`),
+so that the same command after an interruption picks up at the seed it was working on.
 """
 
 from __future__ import annotations
@@ -23,11 +24,13 @@ import dataclasses
 import itertools
 import logging
 import time
+from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from fuzzyjax.partial import Partial, device, fingerprint
 from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.measures import episode_measures
 from fuzzyjax.partner.policy import (
@@ -42,6 +45,7 @@ from fuzzyjax.partner.policy import (
     run_episodes,
     split_demos,
 )
+from fuzzyjax.schema import to_dict
 from fuzzyjax.sim.peg_transfer import Record, Scene, make_scene, task_outcome
 
 logger = logging.getLogger(__name__)
@@ -82,10 +86,10 @@ def _candidates(config: PartnerConfig) -> list[tuple[int | None, tuple[float, fl
     return list(itertools.product(rules, bands))
 
 
-def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_records: bool) -> dict:
+def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_figure: bool) -> dict:
     """One seed of the protocol (module docstring): per-episode measures of every condition
-    (``"validation"``, ``"test"``), the tuning table, trajectory errors; with ``keep_records`` also
-    the records, the fitted models and what the plots need."""
+    (``"validation"``, ``"test"``), the tuning table, trajectory errors; with ``keep_figure`` also
+    ``"figure"``, what the plots and the recording show (:func:`_figure_data`)."""
     tic = time.perf_counter()
     log = lambda msg: logger.info("partner seed %d: %s (%.0f s)", seed, msg, time.perf_counter() - tic)
     scripted = episode_runner(scene, "scripted", config)
@@ -117,7 +121,7 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_records: bool)
         episodes, left, right, keys = ep
         rec = run_episodes(scripted, episodes, left, right, keys, config.chunk_size, label=label)
         target = np.asarray(episodes.peg_target)
-        return rec, episode_measures(rec, target, scene, partner=False, time_limit_s=config.time_limit_s)
+        return episode_measures(rec, target, scene, partner=False, time_limit_s=config.time_limit_s)
 
     def with_partner(ep, policy, alone_measures, label: str):
         episodes, left, _, keys = ep
@@ -127,13 +131,12 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_records: bool)
         return rec, m
 
     val_ep, test_ep = setup("d", _VALIDATION_TAG, config.validation_episodes), setup("c", _TEST_TAG, config.episodes)
-    _, val_alone = alone(val_ep, "operator D alone")
-    test_alone_rec, test_alone = alone(test_ep, "operator C alone")
+    val_alone, test_alone = alone(val_ep, "operator D alone"), alone(test_ep, "operator C alone")
     log(f"alone: success D {val_alone['success'].mean():.2f}, C {test_alone['success'].mean():.2f}")
 
     validation: dict[str, dict] = {"alone": val_alone}
     tests: dict[str, dict] = {"alone": test_alone}
-    tuning, trajectory, models, records = {}, {}, {}, {"alone": test_alone_rec}
+    tuning, trajectory, loops = {}, {}, {}
     for name in config.models:
         fitted, rows, best = {}, [], None
         for n_rules, band in _candidates(config):
@@ -156,7 +159,7 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_records: bool)
         err = trajectory_error(policy.models, x[test], v[test], theta[test], mask[test], held_out, scene)
         trajectory[name] = err
         rec, tests[name] = with_partner(test_ep, policy, test_alone, f"operator C + {name}")
-        models[name], records[name] = policy, rec
+        loops[name] = rec
         log(
             f"{name} ({rows[chosen]}): C success {tests[name]['success'].mean():.2f}, "
             f"within {config.time_limit_s:g} s {tests[name]['within_limit'].mean():.2f}"
@@ -170,19 +173,85 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_records: bool)
         "trajectory": {k: {n: e[n] for n in e if n not in ("estimate", "theta_hat")} for k, e in trajectory.items()},
         "wall_s": time.perf_counter() - tic,
     }
-    if keep_records:
-        records.update(demonstrations=demos, held_out=held_out)
-        out["records"], out["models"] = records, models
-        out["trajectory_curves"] = {k: {n: e[n] for n in ("estimate", "theta_hat")} for k, e in trajectory.items()}
-        out["demo_split"] = {"train": train, "test": test, "pair": who}
-        out["episodes"] = jax.tree.map(np.asarray, test_ep[0])
+    if keep_figure:
+        out["figure"] = _figure_data(trajectory[config.models[0]], held_out, loops[config.models[0]], config)
     return out
+
+
+_LOOP_FIELDS = ("p_left", "p_right", "block", "theta_left", "theta_right")
+
+
+def _figure_data(trajectory: dict, held_out: Record, loop: Record, config: PartnerConfig) -> dict[str, np.ndarray]:
+    """The first held-out demonstration's commands ``held_out_command_right (1, T, 4)`` with the first
+    model's estimate ``estimate (1, T, 3)`` and ``theta_hat (1, T)``, and the first
+    ``max(1, record_episodes)`` closed-loop test episodes of that model: ``p_left, p_right, block (n, T, 3)``,
+    ``theta_left, theta_right (n, T)``."""
+    n = max(1, config.record_episodes)
+    out = {
+        "held_out_command_right": np.asarray(held_out.command_right[:1]),
+        "estimate": np.asarray(trajectory["estimate"][:1]),
+        "theta_hat": np.asarray(trajectory["theta_hat"][:1]),
+    }
+    out.update({k: np.asarray(getattr(loop, k)[:n]) for k in _LOOP_FIELDS})
+    return out
+
+
+_PHASES = ("validation", "test")
+
+
+def _save_seed(store: Partial, out: dict) -> None:
+    arrays = {
+        f"{phase}/{c}/{k}": np.asarray(a) for phase in _PHASES for c, m in out[phase].items() for k, a in m.items()
+    }
+    arrays.update({f"figure/{k}": a for k, a in out.get("figure", {}).items()})
+    meta = {k: out[k] for k in ("seed", "demonstrations", "tuning", "trajectory", "wall_s")}
+    store.save(f"seed_{out['seed']}", arrays, {**meta, "device": device()})
+
+
+def _load_seed(store: Partial, seed: int, keep_figure: bool) -> dict | None:
+    """Seed ``seed``'s output from an earlier try, ``None`` when there is none (or it lacks the
+    figure data ``keep_figure`` asks for)."""
+    kept = store.load(f"seed_{seed}")
+    if kept is None:
+        return None
+    arrays, meta = kept
+    out: dict[str, Any] = {**meta, **{phase: {} for phase in _PHASES}}
+    for key, a in arrays.items():
+        part, _, rest = key.partition("/")
+        if part == "figure":
+            out.setdefault("figure", {})[rest] = a
+        else:
+            condition, _, measure = rest.partition("/")
+            out[part].setdefault(condition, {})[measure] = a
+    return out if "figure" in out or not keep_figure else None
+
+
+def _store(config: PartnerConfig) -> Partial:
+    """The run's store of finished seeds, keyed by the config without its output folder and seed
+    list (a seed's results depend on neither)."""
+    plain = to_dict(config)
+    for key in ("output", "seeds"):
+        plain.pop(key)
+    return Partial(Path(config.output), fingerprint(plain))
 
 
 def run_partner(config: PartnerConfig) -> dict:
     """Run the protocol over every seed of ``config.seeds``: ``{"seeds": [run_seed(...) ...],
-    "scene", "wall_s"}``; the first seed keeps its records and models (plots, recording)."""
+    "scene", "wall_s", "reused"}``; the first seed keeps its figure data (plots, recording).
+    Seeds an interrupted earlier try finished are read back from ``output/partial/``;
+    ``reused`` maps each (``"seed_<s>"``) to ``{"seconds", "device"}`` of that try, and ``wall_s``
+    leaves their time out."""
     tic = time.perf_counter()
     scene = make_scene(config.scene)
-    seeds = [run_seed(config, scene, s, keep_records=(i == 0)) for i, s in enumerate(config.seeds)]
-    return {"seeds": seeds, "scene": scene, "wall_s": time.perf_counter() - tic}
+    store = _store(config)
+    seeds, reused = [], {}
+    for i, seed in enumerate(config.seeds):
+        out = _load_seed(store, seed, keep_figure=(i == 0))
+        if out is None:
+            out = run_seed(config, scene, seed, keep_figure=(i == 0))
+            _save_seed(store, out)
+        else:
+            logger.info("partner seed %d: finished by an earlier try, read back", seed)
+            reused[f"seed_{seed}"] = {"seconds": out["wall_s"], "device": out.pop("device")}
+        seeds.append(out)
+    return {"seeds": seeds, "scene": scene, "wall_s": time.perf_counter() - tic, "reused": reused}

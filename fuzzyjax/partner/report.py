@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fuzzyjax.partial import Partial
 from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.measures import DEFINITIONS, MEASURES
 from fuzzyjax.partner.tables import partner_tables
@@ -188,10 +189,10 @@ def write_summary(path: Path, content: dict) -> Path:
     return path
 
 
-def plot_figure4(out_dir: Path, first_seed: dict, config: PartnerConfig) -> list[Path]:
-    """``fig4ab_demonstration.png``: a held-out demonstration vs the IT2 models' estimate
-    (x, y, z and θ); ``fig4cd_closed_loop.png``: operator C and the partner in one episode (the
-    first seed's)."""
+def plot_figure4(out_dir: Path, figure: dict[str, np.ndarray], config: PartnerConfig) -> list[Path]:
+    """``fig4ab_demonstration.png``: a held-out demonstration vs the first model's estimate
+    (x, y, z and θ); ``fig4cd_closed_loop.png``: operator C and the partner in one episode;
+    ``figure``: the first seed's figure data (:func:`fuzzyjax.partner.protocol.run_seed`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -199,18 +200,16 @@ def plot_figure4(out_dir: Path, first_seed: dict, config: PartnerConfig) -> list
 
     dt = config.scene.control_dt
     name = config.models[0]
-    records = first_seed["records"]
-    traj = first_seed["trajectory_curves"][name]
-    demo = records["held_out"]
-    t = np.arange(demo.theta_right.shape[1]) * dt
+    demo = figure["held_out_command_right"]
+    t = np.arange(demo.shape[1]) * dt
     paths = []
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.5))
     for j, axis in enumerate("xyz"):
-        axes[j].plot(t, demo.command_right[0, :, j], "k", label="demonstrated")
-        axes[j].plot(t, traj["estimate"][0, :, j], "C0--", label=f"{name} estimate")
+        axes[j].plot(t, demo[0, :, j], "k", label="demonstrated")
+        axes[j].plot(t, figure["estimate"][0, :, j], "C0--", label=f"{name} estimate")
         axes[j].set(xlabel="time [s]", ylabel=f"{axis} [m]")
-    axes[3].plot(t, demo.command_right[0, :, 3], "k", label="demonstrated")
-    axes[3].plot(t, traj["theta_hat"][0], "C0--", label=f"{name} (θ, {config.grip_lookahead_s:g} s ahead)")
+    axes[3].plot(t, demo[0, :, 3], "k", label="demonstrated")
+    axes[3].plot(t, figure["theta_hat"][0], "C0--", label=f"{name} (θ, {config.grip_lookahead_s:g} s ahead)")
     axes[3].set(xlabel="time [s]", ylabel="θ [rad]")
     axes[3].legend(fontsize=8)
     fig.suptitle("(a–b) right hand: held-out human demonstration vs learned models")
@@ -219,17 +218,16 @@ def plot_figure4(out_dir: Path, first_seed: dict, config: PartnerConfig) -> list
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
 
-    rec = records[name]
-    t = np.arange(rec.theta_right.shape[1]) * dt
+    t = np.arange(figure["theta_right"].shape[1]) * dt
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.5))
     for j, axis in enumerate("xyz"):
-        axes[j].plot(t, rec.p_left[0, :, j], "C1", label="operator C (left)")
-        axes[j].plot(t, rec.p_right[0, :, j], "C0", label="partner (right)")
-        axes[j].plot(t, rec.block[0, :, j], "k:", label="block")
+        axes[j].plot(t, figure["p_left"][0, :, j], "C1", label="operator C (left)")
+        axes[j].plot(t, figure["p_right"][0, :, j], "C0", label="partner (right)")
+        axes[j].plot(t, figure["block"][0, :, j], "k:", label="block")
         axes[j].set(xlabel="time [s]", ylabel=f"{axis} [m]")
     axes[0].legend(fontsize=8)
-    axes[3].plot(t, rec.theta_left[0], "C1", label="operator C")
-    axes[3].plot(t, rec.theta_right[0], "C0", label="partner")
+    axes[3].plot(t, figure["theta_left"][0], "C1", label="operator C")
+    axes[3].plot(t, figure["theta_right"][0], "C0", label="partner")
     axes[3].set(xlabel="time [s]", ylabel="θ [rad]")
     fig.suptitle("(c–d) closed loop: operator C with the IT2 PFMBL partner")
     fig.tight_layout()
@@ -239,8 +237,9 @@ def plot_figure4(out_dir: Path, first_seed: dict, config: PartnerConfig) -> list
     return paths
 
 
-def write_recording(path: Path, record, dt: float, n: int) -> Path:
-    """The first ``n`` episodes of ``record`` as a Rerun file (module docstring)."""
+def write_recording(path: Path, loop: dict[str, np.ndarray], dt: float, n: int) -> Path:
+    """The first ``n`` episodes of ``loop`` (``p_left, p_right, block (E, T, 3)``, ``theta_left,
+    theta_right (E, T)``) as a Rerun file (module docstring)."""
     import rerun as rr  # here, not at the top: the summary and plots do not need rerun-sdk
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -249,10 +248,11 @@ def write_recording(path: Path, record, dt: float, n: int) -> Path:
     rec.save(partial)
     colors = {"left": [230, 120, 30], "right": [30, 120, 230], "block": [250, 160, 20]}
     try:
-        for i in range(min(n, record.theta_left.shape[0])):
-            t = rr.TimeColumn("time", duration=np.arange(record.theta_left.shape[1]) * dt)
+        for i in range(min(n, loop["theta_left"].shape[0])):
+            t = rr.TimeColumn("time", duration=np.arange(loop["theta_left"].shape[1]) * dt)
             base = f"episodes/{i}"
-            for part, pos in (("left", record.p_left[i]), ("right", record.p_right[i]), ("block", record.block[i])):
+            for part in ("left", "right", "block"):
+                pos = loop["block" if part == "block" else f"p_{part}"][i]
                 rec.log(f"{base}/{part}/path", rr.LineStrips3D([pos], colors=[colors[part]]), static=True)
                 rr.send_columns(
                     f"{base}/{part}/position",
@@ -261,7 +261,7 @@ def write_recording(path: Path, record, dt: float, n: int) -> Path:
                     recording=rec,
                 )
             for hand in ("left", "right"):
-                theta = np.asarray(getattr(record, f"theta_{hand}")[i])
+                theta = np.asarray(loop[f"theta_{hand}"][i])
                 rr.send_columns(
                     f"{base}/theta/{hand}", indexes=[t], columns=rr.Scalars.columns(scalars=theta), recording=rec
                 )
@@ -275,21 +275,25 @@ def write_recording(path: Path, record, dt: float, n: int) -> Path:
 def write_partner(out_dir: Path, run: dict, config: PartnerConfig, command: str | None = None) -> dict:
     """Write ``summary.json``, its tables (``tables/``, :mod:`fuzzyjax.partner.tables`), the plots,
     ``episodes.rrd`` and last ``run.json`` (``command``: the command line it records, default
-    ``sys.argv``; :mod:`fuzzyjax.provenance`) under ``out_dir``; their paths."""
+    ``sys.argv``; :mod:`fuzzyjax.provenance`) under ``out_dir``, then remove ``out_dir/partial/``
+    (the seeds kept for an interrupted run); their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    first = run["seeds"][0]
+    figure = run["seeds"][0]["figure"]
     content = summary(run, config)
     files: dict[str, Path | list[Path]] = {"summary": write_summary(out_dir / "summary.json", content)}
     tables = write_tables(out_dir, partner_tables(content))
-    plots = plot_figure4(out_dir, first, config)
+    plots = plot_figure4(out_dir, figure, config)
     files["plots"] = plots
     if config.record_episodes:
         files["recording"] = write_recording(
             out_dir / "episodes.rrd",
-            first["records"][config.models[0]],
+            figure,
             config.scene.control_dt,
             config.record_episodes,
         )
     figures = {p.name: p.stem.replace("_", " ") for p in plots}
-    files["run"] = write_run(out_dir, run_record("partner", run["wall_s"], command, tables, figures))
+    reused = run.get("reused", {})
+    seconds, devices = ({k: r[key] for k, r in reused.items()} for key in ("seconds", "device"))
+    files["run"] = write_run(out_dir, run_record("partner", run["wall_s"], command, tables, figures, seconds, devices))
+    Partial(out_dir, "").clear()
     return files

@@ -1,12 +1,14 @@
-"""Finished models' results kept while a protocol runs, so that an interrupted sweep or comparison
-picks up at the model it was working on when the same command runs again.
+"""Finished parts of a run kept while it runs, so that an interrupted run picks up at the part it
+was working on when the same command runs again: a model of a sweep or comparison
+(:mod:`fuzzyjax.force.protocols`), a seed of the shared-control protocol
+(:mod:`fuzzyjax.partner.protocol`).
 
-Each finished model leaves ``partial/<model>.npz`` (its arrays) and ``partial/<model>.json`` (the
-fingerprint, its selection record, its seconds and the device it ran on), the JSON written last and
-both atomically, so a model counts as finished only once both are whole. The fingerprint covers the
-resolved config without its output folder and model list (a model's results depend on neither) and
-the bytes of the data, so a changed setting or data file recomputes everything. The protocol removes
-the folder once its outputs are written; ``timing.json`` names the models it reused under ``reused``.
+Each finished part leaves ``partial/<name>.npz`` (its arrays) and ``partial/<name>.json`` (the
+fingerprint, its JSON record: seconds, the device it ran on, ...), the JSON written last and both
+atomically, so a part counts as finished only once both are whole. The caller's fingerprint covers
+what the part's results depend on (the resolved config without its output folder, the bytes of the
+data), so a changed setting or data file recomputes everything. The run removes the folder once its
+outputs are written.
 """
 
 from __future__ import annotations
@@ -47,10 +49,10 @@ class Partial:
         self.folder, self.key = Path(out_dir) / FOLDER, key
 
     def load(self, name: str) -> tuple[dict[str, np.ndarray], dict] | None:
-        """``(arrays, meta)`` of model ``name`` from an earlier try of this run, ``None`` when there is
+        """``(arrays, meta)`` of part ``name`` from an earlier try of this run, ``None`` when there is
         none, it is incomplete or it belongs to another config or data. In a run of several
         processes, process 0's files decide for all of them (every process must run the same
-        models, and only process 0 writes)."""
+        parts, and only process 0 writes)."""
         meta_path, arrays_path = self.folder / f"{name}.json", self.folder / f"{name}.npz"
         try:
             meta_bytes, arrays_bytes = _from_process_0(meta_path, arrays_path)
@@ -65,7 +67,7 @@ class Partial:
         return arrays, meta["meta"]
 
     def save(self, name: str, arrays: dict[str, np.ndarray], meta: dict) -> None:
-        """Keep model ``name``'s ``arrays`` and JSON-serialisable ``meta``."""
+        """Keep part ``name``'s ``arrays`` and JSON-serialisable ``meta``."""
         self.folder.mkdir(parents=True, exist_ok=True)
         stored: dict[str, Any] = dict(arrays)  # as savez's **kwds: a name is never one of its own options
         write_atomically(self.folder / f"{name}.npz", lambda f: np.savez(f, **stored))
@@ -75,6 +77,13 @@ class Partial:
     def clear(self) -> None:
         """Remove the folder: the run's outputs are written."""
         shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def device() -> str:
+    """The backend and kind of this process's first device, as a part's record names it."""
+    import jax
+
+    return f"{jax.default_backend()} ({jax.devices()[0].device_kind})"
 
 
 def _from_process_0(*paths: Path) -> list[bytes]:
