@@ -124,10 +124,12 @@ def _stop_rows(config: FitConfig, weights, val_weights, keys) -> int | None:
 _SHARED_RIDGE = 1.0  # the static ridge of a program whose points carry their own (any valid value)
 
 
-def one_strength(config: FitConfig) -> bool:
-    """Whether ``config.lstsq`` has one penalty strength, so that sweep points may carry their own
-    ridges (``fit_many``'s ``ridges``)."""
-    return len(config.lstsq.strengths(config.model.degree)) == 1
+def point_ridge(config: FitConfig) -> float | None:
+    """The ridge of ``config``'s fits where ``config.lstsq`` has one penalty strength (then sweep
+    points may carry their own: ``fit_many``'s ``ridges``), ``None`` where it lists several (each
+    fit's own cross-validation chooses)."""
+    pairs = config.lstsq.strengths(config.model.degree)
+    return pairs[0][0] if len(pairs) == 1 else None
 
 
 def shared_config(config: FitConfig) -> FitConfig:
@@ -138,7 +140,7 @@ def shared_config(config: FitConfig) -> FitConfig:
     default = ClusteringConfig()
     rep = dataclasses.replace
     clustering = rep(config.clustering, radius=default.radius, spread_scale=default.spread_scale)
-    lstsq = rep(config.lstsq, ridge=_SHARED_RIDGE) if one_strength(config) else config.lstsq
+    lstsq = config.lstsq if point_ridge(config) is None else rep(config.lstsq, ridge=_SHARED_RIDGE)
     return rep(config, clustering=clustering, lstsq=lstsq)
 
 
@@ -146,11 +148,12 @@ def _point_settings(config: FitConfig, n: int, ridges, spread_scales, dtype) -> 
     """Per-point ridges and widths ``(n,)``, ``config``'s where not given; a ``ValueError``
     naming the argument for a wrong shape, a value that is not finite and > 0, or ridges where
     ``config.lstsq`` lists several strengths (its own cross-validation chooses there)."""
-    if ridges is not None and not one_strength(config):
+    ridge = point_ridge(config)
+    if ridges is not None and ridge is None:
         raise ValueError("ridges: config.lstsq lists several penalty strengths (cross-validated per fit); give one")
     out = []
     for name, given, default in (
-        ("ridges", ridges, config.lstsq.strengths(config.model.degree)[0][0]),
+        ("ridges", ridges, _SHARED_RIDGE if ridge is None else ridge),  # with several strengths, unread
         ("spread_scales", spread_scales, config.clustering.spread_scale),
     ):
         a = np.full(n, default, dtype) if given is None else np.asarray(given, dtype)
@@ -164,7 +167,7 @@ def _point_settings(config: FitConfig, n: int, ridges, spread_scales, dtype) -> 
 def _fit_points(
     config: FitConfig, z, y, u, weights, val_weights, keys, ridges, spread_scales, batch_size, mesh, stop_rows=None
 ) -> Params:
-    per_point_ridge = one_strength(config)
+    per_point_ridge = point_ridge(config) is not None
     degree_penalty = config.lstsq.strengths(config.model.degree)[0][1]
 
     def block(weights, val_weights, keys, ridges, spread_scales, z, y, u):

@@ -314,7 +314,7 @@ def test_hunt_crossley_recovers_its_law_at_the_true_exponent(x64):
 
 def test_selection_finds_the_hunt_crossley_exponent():
     from fuzzyjax.force.config import ForceSelectConfig
-    from fuzzyjax.force.select import _cv_mse, candidates
+    from fuzzyjax.force.select import _cv_folds, _cv_mse, candidates, rule_counts
 
     x, v, dt = spring_damper_trials()
     z, u, y, _ = _hunt_crossley_law(x, v, dt, 1.75)
@@ -327,7 +327,11 @@ def test_selection_finds_the_hunt_crossley_exponent():
     assert [c["exponent"] for c, _ in cands] == list(sel.exponents)
     assert all("exponent" not in c for c, _ in candidates(model_spec("kv", spec.config), sel))
     keys = jax.random.split(jax.random.key(0), 1)
-    cv = _cv_mse([c for _, c in cands], z, u, y, masks, levels, keys, sel, "auto", None)[:, 0]
+    folds = _cv_folds(masks, levels, keys, sel, z.shape[1])
+    specs = [c for _, c in cands]
+    zf, rows = z.reshape(-1, z.shape[-1]), folds.weights + folds.val_weights
+    rules = [rule_counts(c.config, zf, rows, folds.keys) for c in specs]
+    cv = _cv_mse(specs, z, u, y, folds, rules, "auto", None)[:, 0]
     assert sel.exponents[int(np.argmin(cv))] == 1.75
 
 

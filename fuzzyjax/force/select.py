@@ -26,7 +26,7 @@ import dataclasses
 import itertools
 import logging
 import time
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import jax
 import numpy as np
@@ -36,7 +36,7 @@ from fuzzyjax.fit import initial_centres, stage_keys
 from fuzzyjax.force.config import ForceSelectConfig
 from fuzzyjax.force.data import validation_masks, validation_split
 from fuzzyjax.force.models import LINEAR_MODELS, ModelSpec
-from fuzzyjax.sweep import evaluate, fit_many, one_strength, predict_many, shared_config, to_host
+from fuzzyjax.sweep import evaluate, fit_many, point_ridge, predict_many, shared_config, to_host
 
 logger = logging.getLogger(__name__)
 
@@ -131,9 +131,17 @@ def _with_rules(config: FitConfig, n_rules: int) -> FitConfig:
     return dataclasses.replace(config, clustering=dataclasses.replace(config.clustering, n_rules=int(n_rules)))
 
 
-def _cv_rows(train_masks, levels, keys, sel: ForceSelectConfig, t: int):
-    """The cross-validation's fits, one per point x fold: training and early-stopping weights
-    ``(R, trials * T)``, ``(point, held-out trials (trials,))`` of each, and their keys ``(R,)``."""
+class _Folds(NamedTuple):
+    """The cross-validation's fits, one per point x fold (``R`` in all)."""
+
+    weights: np.ndarray  # (R, trials * T) training weights
+    val_weights: np.ndarray  # (R, trials * T) early-stopping weights
+    held: list[tuple[int, np.ndarray]]  # per fit: (point, held-out trials (trials,))
+    keys: jax.Array  # (R,)
+
+
+def _cv_folds(train_masks, levels, keys, sel: ForceSelectConfig, t: int) -> _Folds:
+    """The grouped, stratified folds of every point's training trials (:class:`_Folds`)."""
     rows_w, rows_v, held, row_keys = [], [], [], []
     for p, mask in enumerate(train_masks):
         fold = trial_folds(mask, levels, sel.folds, 20_000 + p)
@@ -144,7 +152,7 @@ def _cv_rows(train_masks, levels, keys, sel: ForceSelectConfig, t: int):
             rows_v.append(np.repeat(val.astype(np.float32), t))
             held.append((p, fold == f))
             row_keys.append(jax.random.fold_in(keys[p], f))
-    return np.stack(rows_w), np.stack(rows_v), held, jax.numpy.stack(row_keys)
+    return _Folds(np.stack(rows_w), np.stack(rows_v), held, jax.numpy.stack(row_keys))
 
 
 def _groups(cands: list[ModelSpec], rules: list[np.ndarray]) -> dict[ModelSpec, list[tuple[int, int]]]:
@@ -163,24 +171,31 @@ def _settings(cands: list[ModelSpec], members: np.ndarray) -> dict:
     """``fit_many``'s per-fit ``ridges`` (where the configs have one strength) and ``spread_scales``
     of the candidates ``members: (R,)``."""
     configs = [cands[c].config for c in members]
-    ridges = [cfg.lstsq.strengths(cfg.model.degree)[0][0] for cfg in configs] if one_strength(configs[0]) else None
+    ridges = [point_ridge(cfg) for cfg in configs] if point_ridge(configs[0]) is not None else None
     return {"ridges": ridges, "spread_scales": [cfg.clustering.spread_scale for cfg in configs]}
 
 
-def _cv_mse(
-    cands: list[ModelSpec], z, u, y, train_masks, levels, keys, sel: ForceSelectConfig, batch_size, devices, rules=None
-) -> np.ndarray:
-    """Pooled held-out MSE ``(C, P)`` of every candidate at every point (grouped, stratified
-    folds); ``rules``: per candidate the rule count ``(R,)`` of each fold fit (``None``:
-    :func:`rule_counts`). The fold fits of all candidates sharing a program are one call."""
+def _cv_mse(cands: list[ModelSpec], z, u, y, folds: _Folds, rules: list[np.ndarray], batch_size, devices) -> np.ndarray:
+    """Pooled held-out MSE ``(C, P)`` of every candidate at every point over ``folds``; ``rules``:
+    per candidate the rule count ``(R,)`` of each fold fit. The fold fits of all candidates
+    sharing a program are one call."""
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)
-    weights, val_weights, held, row_keys = _cv_rows(train_masks, levels, keys, sel, t)
-    if rules is None:
-        rules = [rule_counts(c.config, flat(z), weights + val_weights, row_keys) for c in cands]
+    weights, val_weights, held, row_keys = folds
     err = np.zeros((len(cands), len(held), trials))
-    for shared, members in _groups(cands, rules).items():
+    groups = _groups(cands, rules)
+    for g, (shared, members) in enumerate(groups.items()):
         which, rows = (np.array(a) for a in zip(*members))
+        # a long selection (several radii, degrees) says where it is
+        logger.info(
+            "select: %s: program %d/%d (%d rules): %d fold fits of %d candidates",
+            shared.name,
+            g + 1,
+            len(groups),
+            shared.config.clustering.n_rules,
+            len(rows),
+            len(np.unique(which)),
+        )
         signal = flat(shared.signal_of(u))
         params = fit_many(
             shared.config,
@@ -197,7 +212,8 @@ def _cv_mse(
         pred = to_host(predict_many(shared.config, params, flat(z), signal, batch_size=batch_size, devices=devices))
         err[which, rows] = np.square(pred.reshape(len(rows), trials, t, -1) - np.asarray(y)[None]).mean(-1).sum(-1)
         _release_programs()
-    sse, count = np.zeros((len(cands), len(train_masks))), np.zeros(len(train_masks))
+    points = max(p for p, _ in held) + 1
+    sse, count = np.zeros((len(cands), points)), np.zeros(points)
     for row, (p, trial_sel) in enumerate(held):
         sse[:, p] += err[:, row, trial_sel].sum(-1)
         count[p] += trial_sel.sum() * t
@@ -270,7 +286,7 @@ def evaluate_selected(
     cands = candidates(spec, sel)
     trials, t, _ = np.shape(z)
     zf = np.asarray(z).reshape(trials * t, -1)
-    rows_w, rows_v, held, row_keys = _cv_rows(train_masks, levels, keys, sel, t)
+    folds = _cv_folds(train_masks, levels, keys, sel, t)
     refit_w = np.repeat(np.asarray(train_masks, np.float32), t, axis=1)
     counts: dict = {}  # radius -> (fold fits' counts (R,), refits' counts (P,)): the count reads no degree or ridge
     for settings, cand in cands:
@@ -278,7 +294,7 @@ def evaluate_selected(
         if radius not in counts:
             tic = time.perf_counter()
             counts[radius] = (
-                rule_counts(cand.config, zf, rows_w + rows_v, row_keys),
+                rule_counts(cand.config, zf, folds.weights + folds.val_weights, folds.keys),
                 rule_counts(cand.config, zf, refit_w, keys),
             )
             if radius is not None:
@@ -293,7 +309,7 @@ def evaluate_selected(
     cv_rules = [counts[s.get("radius")][0] for s, _ in cands]
     refit_rules = [counts[s.get("radius")][1] for s, _ in cands]
     specs = [c for _, c in cands]
-    cv = _cv_mse(specs, z, u, y_train, train_masks, levels, keys, sel, batch_size, devices, rules=cv_rules)
+    cv = _cv_mse(specs, z, u, y_train, folds, cv_rules, batch_size, devices)
     scores = _evaluate_refits(
         specs,
         refit_rules,
@@ -310,7 +326,7 @@ def evaluate_selected(
     )
     pick = np.argmin(cv, axis=0)
     chosen = {k: np.stack([s[k] for s in scores])[pick, np.arange(len(pick))] for k in scores[0]}
-    point_of_row = np.array([p for p, _ in held])
+    point_of_row = np.array([p for p, _ in folds.held])
     report = [
         {
             "chosen": cands[c][0],
