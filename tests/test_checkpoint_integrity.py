@@ -140,6 +140,7 @@ def test_every_flip_in_a_step_folder_is_detected_or_harmless(problem, tmp_path):
     assert {category(r) for r in results} == {"detected", "exact", "either"}
 
 
+@pytest.mark.slow  # the step folder's flips above cover the same files and checks
 def test_every_flip_in_a_model_folder_is_detected_or_harmless(problem, tmp_path):
     params, _, _ = problem
     save_model(tmp_path / "model", params, RUN_CONFIG)

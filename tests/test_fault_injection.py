@@ -75,11 +75,11 @@ def reference(data_path, tmp_path_factory):
     return tmp / "reference"
 
 
-# the default run kills at one moment of each kind (start, after a piece, in a checkpoint save, in
-# the model save); all twelve run with -m slow
-FIRST = (0, 3, 5, 9)
+# the default run kills inside a checkpoint save and inside the model save (the moments a torn
+# write can happen); all twelve (after the start and after a piece as well) run with -m slow
+FIRST = (5, 9)
 FIRST_AND_REST = [
-    pytest.param(FIRST, id="one-of-each-kind"),
+    pytest.param(FIRST, id="in-the-saves"),
     pytest.param(tuple(i for i in range(12) if i not in FIRST), id="the-rest", marks=pytest.mark.slow),
 ]
 

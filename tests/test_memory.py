@@ -36,14 +36,18 @@ def _random_data(n, axes=3):
 # the model is XLA:CPU's buffer assignment; XLA:GPU adds ~32 MiB of its own to any program
 # (33.6 MB for a 0.29 MB lkv_paper fit on an H200), outside what fuzzyjax.memory plans
 @pytest.mark.cpu_only("fuzzyjax.memory models XLA:CPU's buffer assignment")
-@pytest.mark.parametrize("cv", [False, True], ids=["fixed penalty", "cross-validated penalty"])
+# each shape once by default, with a fixed or a cross-validated penalty; its other penalty with -m slow
 @pytest.mark.parametrize(
-    ("name", "n", "rules", "degree", "batch"),
+    ("name", "n", "rules", "degree", "batch", "cv"),
     [
-        ("it2pfmbl", 1000, 3, 1, 2),
-        ("it2pfmbl", 1000, 2, 2, 1),
-        ("lkv_paper", 1000, 1, 0, 1),
-        ("it2pfmbl", 20000, 3, 1, 1),  # N > lstsq.GRAM_CHUNK: the Gram matrices summed in chunks
+        pytest.param(*case, cv, id="-".join(map(str, case)) + ("-cross-validated" if cv else "-fixed"), marks=m)
+        for case, default_cv in [
+            (("it2pfmbl", 1000, 3, 1, 2), False),
+            (("it2pfmbl", 1000, 2, 2, 1), True),
+            (("lkv_paper", 1000, 1, 0, 1), True),
+            (("it2pfmbl", 20000, 3, 1, 1), False),  # N > lstsq.GRAM_CHUNK: the Gram matrices summed in chunks
+        ]
+        for cv, m in ((default_cv, ()), (not default_cv, pytest.mark.slow))
     ],
 )
 def test_fit_bytes_within_stated_factor_of_compiled(name, n, rules, degree, batch, cv):
