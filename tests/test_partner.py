@@ -406,7 +406,7 @@ def test_tiny_study_runs_and_reads_back(tmp_path, monkeypatch):
     first = study.run_study(cfg)
     assert [p for p, _ in first["points"]] == [{"time_limit_s": 20.0}, {"time_limit_s": 27.0}]
     run = json.loads(first["files"]["run"].read_text())
-    assert run["protocol"] == "partner_study" and run["tables"] == ["study", "study_paired"]
+    assert run["protocol"] == "partner_study" and run["tables"] == ["study", "study_paired", "study_points"]
     # a second try runs nothing: every point is read back from its folder
     monkeypatch.setattr("fuzzyjax.partner.protocol.run_partner", lambda config: pytest.fail("ran a finished point"))
     again = study.run_study(cfg)

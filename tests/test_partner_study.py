@@ -16,6 +16,7 @@ from fuzzyjax.partner import report, study
 from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.study import StudyConfig
 from fuzzyjax.schema import ConfigError, from_dict, load_config, to_dict
+from fuzzyjax.stats import mcnemar, paired_difference
 
 
 @pytest.fixture
@@ -100,6 +101,52 @@ def test_outputs_from_constructed_summaries(tmp_path):
     assert study.plot_study(tmp_path / "study.png", done).stat().st_size > 0
 
 
+PHASES = ("test", "validation")
+
+
+def _protocol_summary(rng, shift: float, seeds=(0, 1, 2)) -> tuple[dict, list[dict]]:
+    """summary.json's contents (as read back) of a constructed run of two models, and its seeds."""
+    models = ("it2pfmbl", "pfmb")
+    config = dataclasses.replace(TINY, models=models, seeds=seeds)
+    err = {"theta_rmse_rad": 0.1, "position_rmse_mm": [1.0] * 3, "velocity_rmse_mm_s": [1.0] * 3}
+    runs = [
+        {
+            "seed": s,
+            **{ph: {c: _fake_seed(rng, shift * (c != "alone")) for c in ("alone", *models)} for ph in PHASES},
+            "tuning": {},
+            "demonstrations": {},
+            "trajectory": {m: {**err, "velocity_rms_mm_s": [2.0] * 3} for m in models},
+        }
+        for s in seeds
+    ]
+    runs[1]["test"]["it2pfmbl"]["operator_effort_s"][0] = np.nan  # null in the JSON
+    summary = json.loads(json.dumps(report.summary({"seeds": runs, "wall_s": 1.0}, config), allow_nan=False))
+    return summary, runs
+
+
+def test_points_are_compared_with_the_first_on_the_same_episodes():
+    rng = np.random.default_rng(2)
+    (first, runs_first), (other, runs_other) = _protocol_summary(rng, 0.0), _protocol_summary(rng, 0.3)
+    elsewhere, _ = _protocol_summary(rng, 0.3, seeds=(0, 1, 5))
+    got = study.against_first(first, other, "it2pfmbl")
+    assert got is not None
+    pooled = lambda runs: np.concatenate([r["test"]["it2pfmbl"]["within_limit"] for r in runs])
+    assert got["mcnemar"] == mcnemar(pooled(runs_other), pooled(runs_first))
+    effort = lambda runs: np.array([np.nanmean(r["test"]["it2pfmbl"]["operator_effort_s"]) for r in runs])
+    want = paired_difference(effort(runs_other), effort(runs_first))
+    assert got["effort"]["mean_diff"] == pytest.approx(want["mean_diff"])
+    assert got["effort"]["boot_low"] == pytest.approx(want["boot_low"])
+    assert study.against_first(first, elsewhere, "it2pfmbl") is None  # other seeds: other episodes
+    assert study.against_first(first, other, "ts") is None  # a condition the points do not have
+
+    text = study.points_markdown([({"x": 0}, first), ({"x": 1}, other), ({"x": 2}, elsewhere)])
+    line = next(x for x in text.splitlines() if x.startswith("| it2pfmbl | 1 |"))
+    t = got["mcnemar"]
+    assert f"| {t['a_only']} / {t['b_only']} | {t['p']:.3f} |" in line
+    assert next(x for x in text.splitlines() if x.startswith("| it2pfmbl | 2 |")).endswith("| – | – | – | – |")
+    assert sum(x.startswith("| alone | ") for x in text.splitlines()) == 2  # every condition, points after the first
+
+
 def test_a_finished_point_is_read_back_only_for_its_own_config(tmp_path):
     folder = tmp_path / "point"
     folder.mkdir()
@@ -114,7 +161,13 @@ def test_the_shipped_partner_configs_load():
     root = Path(__file__).parents[1]
     for name in ("partner", "partner_full", "partner_collisions"):
         load_config(PartnerConfig, root / "configs" / f"{name}.yaml")
-    sizes = {"partner_study": 15, "partner_footprint": 8, "partner_study_cpu": 4, "partner_footprint_cpu": 4}
+    sizes = {
+        "partner_study": 15,
+        "partner_footprint": 8,
+        "partner_study_cpu": 4,
+        "partner_footprint_cpu": 4,
+        "partner_footprint_confirm_cpu": 2,
+    }
     for name, n in sizes.items():
         cfg = load_config(StudyConfig, root / "configs" / f"{name}.yaml")
         cfg = dataclasses.replace(cfg, base=str(root / cfg.base))

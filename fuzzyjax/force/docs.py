@@ -32,7 +32,7 @@ TABLES = {
     "compare": ("summary", "paired", "axes", "depth", "selection"),
     "intervals": ("intervals",),
     "partner": ("test", "paired", "validation", "tuning", "trajectory"),
-    "partner_study": ("study", "study_paired"),
+    "partner_study": ("study", "study_paired", "study_points"),
 }
 #: The command that makes each protocol's results, its default output folder and the key of that folder.
 COMMANDS = {

@@ -10,7 +10,9 @@ for times in ``median``) with a 95 % t interval (``ci_low``, ``ci_high``) and a 
 ``between`` hold the paired differences of the per-seed values, ``mcnemar`` McNemar's exact test of
 success and of completion within the limit on the pooled episodes (:func:`fuzzyjax.stats.mcnemar`) and
 ``hand_allocation`` ``1 − operator hand-time with the partner / alone`` per seed. Also: the tuning table
-per seed, the held-out trajectory errors, the definitions, the config.
+per seed, the held-out trajectory errors, the definitions, the config, and under ``"per_episode"``
+the seeds and, per test condition, the per-seed lists of the episodes' :data:`PER_EPISODE`
+measures (what a study pairs between its points: :mod:`fuzzyjax.partner.study`).
 
 The Rerun file holds per episode of the first seed ``episodes/<i>/{left,right,block}/path`` (static
 3-D trajectories), ``episodes/<i>/{left,right,block}/position`` (moving points on ``"time"``) and
@@ -47,6 +49,7 @@ HEADLINE = (
 TIMES = ("completion_s", "effective_time_s")  # also summarised by medians
 BINARY = ("success", "within_limit")  # McNemar
 _INTERVAL = ("ci_low", "ci_high", "boot_low", "boot_high")
+PER_EPISODE = ("success", "within_limit", "operator_effort_s")  # kept per episode in summary.json
 
 
 def seed_values(per_seed: list[dict], name: str, stat=np.nanmean) -> np.ndarray:
@@ -172,6 +175,13 @@ def summary(run: dict, config: PartnerConfig) -> dict:
                 **DEFINITIONS,
                 "hand_allocation": "1 - mean operator_hand_s with the partner / alone, per seed",
                 "operator_effort_change_s": f"{main} minus alone: mean over seeds of per-seed mean operator_effort_s",
+            },
+            "per_episode": {
+                "seeds": [s["seed"] for s in seeds],
+                "test": {
+                    c: {m: [np.asarray(s["test"][c][m]).tolist() for s in seeds] for m in PER_EPISODE}
+                    for c in ("alone", *config.models)
+                },
             },
             "wall_s": run["wall_s"],
             "config": to_dict(config),

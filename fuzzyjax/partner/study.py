@@ -5,9 +5,10 @@ Each point starts from the ``base`` protocol config, applies ``set`` and then on
 ``grid`` axis (``key=[v1, v2, ...]``, the ``--set`` syntax with a list of values), and writes its
 own protocol outputs to ``output/<point>/``. A point whose folder already holds a finished run of
 the same config is read back instead of run again, so an interrupted study picks up where it
-stopped. The study writes ``study.csv`` (every point, phase and condition), the tables ``study``
-and ``study_paired`` (``tables/``), ``study.png`` (completion within the limit and operator effort
-against the first axis) and ``run.json``.
+stopped. The study writes ``study.csv`` (every point, phase and condition), the tables ``study``,
+``study_paired`` (the models against each other within a point) and ``study_points`` (every point
+against the first, per condition, on the same episodes) in ``tables/``, ``study.png`` (completion
+within the limit and operator effort against the first axis) and ``run.json``.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.tables import interval_cell, markdown_table, number
 from fuzzyjax.provenance import RUN_FILE, run_record, write_run, write_tables
 from fuzzyjax.schema import Config, ConfigError, apply_overrides, check, from_dict, load_yaml, to_dict
+from fuzzyjax.stats import mcnemar, paired_difference
 
 logger = logging.getLogger(__name__)
 
@@ -130,7 +132,8 @@ def run_study(cfg: StudyConfig, command: str | None = None) -> dict[str, Any]:
         done.append((point, summary))
     out = Path(cfg.output)
     files: dict[str, Any] = {"csv": write_csv(out / "study.csv", done)}
-    tables = write_tables(out, {"study": study_markdown(done), "study_paired": paired_markdown(done)})
+    markdown = {"study": study_markdown, "study_paired": paired_markdown, "study_points": points_markdown}
+    tables = write_tables(out, {name: make(done) for name, make in markdown.items()})
     files["plot"] = plot_study(out / "study.png", done)
     figures = {"study.png": "Completion within the limit and operator effort of operator C against the study's grid"}
     files["run"] = write_run(out, run_record("partner_study", time.perf_counter() - tic, command, tables, figures))
@@ -218,6 +221,53 @@ def paired_markdown(done: list[tuple[dict, dict]]) -> str:
             cells = [f"{first} vs {other}", f"{t['a_only']} / {t['b_only']}", number(t["p"], 3), effort, p]
             rows.append([*map(_short, point.values()), *cells])
     return markdown_table(caption, head, rows)
+
+
+def against_first(first: dict, other: dict, condition: str) -> dict | None:
+    """Test operator C with ``condition`` at point ``other`` against the first point: McNemar's
+    exact test of completion within the limit on the pooled episodes and the paired difference
+    (other − first) of the per-seed mean effort. ``None`` unless both summaries hold the
+    condition's per-episode measures for the same seeds and episode counts: the points then share
+    C's episodes (the grid's axes leave ``seeds``, ``episodes``, operators and scene as they are)."""
+    a, b = other.get("per_episode"), first.get("per_episode")
+    if not a or not b or a["seeds"] != b["seeds"] or condition not in a["test"] or condition not in b["test"]:
+        return None
+    ea, eb = a["test"][condition], b["test"][condition]
+    if [len(x) for x in ea["within_limit"]] != [len(x) for x in eb["within_limit"]]:
+        return None
+    pooled = lambda e: np.concatenate([np.asarray(x, bool) for x in e["within_limit"]])
+    # JSON keeps NaN as null: float conversion turns it back
+    effort = lambda e: np.array([np.nanmean(np.asarray(x, float)) for x in e["operator_effort_s"]])
+    ok = np.isfinite(effort(ea)) & np.isfinite(effort(eb))
+    diff = paired_difference(effort(ea)[ok], effort(eb)[ok]) if ok.any() else None
+    return {"mcnemar": mcnemar(pooled(ea), pooled(eb)), "effort": diff}
+
+
+def points_markdown(done: list[tuple[dict, dict]]) -> str:
+    """Per condition, every point after the first against the first point (:func:`against_first`)."""
+    keys = list(done[0][0])
+    caption = (
+        "Test operator C, per condition: each grid point (a) against the first point (b) on the same episodes "
+        "(same seeds and episode draws). Completion within the limit: episodes only a / only b completed, "
+        "McNemar's exact p. Operator effort: mean difference a − b of the per-seed means [95 % bootstrap CI], "
+        "Wilcoxon p. –: the points do not share their episodes."
+    )
+    head = ["condition", *keys, "within limit: only a / only b", "McNemar p", "effort a − b [s]", "Wilcoxon p"]
+    first_point, first = done[0]
+    rows: list[list[str]] = []
+    for condition in first["test"]["conditions"]:
+        for point, summary in done[1:]:
+            comp = against_first(first, summary, condition)
+            if comp is None:
+                cells = ["–"] * 4
+            else:
+                t, d = comp["mcnemar"], comp["effort"]
+                cells = [f"{t['a_only']} / {t['b_only']}", number(t["p"], 3), "–", "–"]
+                if d is not None:
+                    cells[2:] = [number(d["mean_diff"], 1) + interval_cell(d, 1), number(d["p"], 3)]
+            rows.append([condition, *map(_short, point.values()), *cells])
+    base = ", ".join(f"{k.rsplit('.', 1)[-1]}={_short(v)}" for k, v in first_point.items())
+    return markdown_table(f"{caption} First point: {base}.", head, rows)
 
 
 def plot_study(path: Path, done: list[tuple[dict, dict]]) -> Path:
