@@ -1,7 +1,10 @@
 import os
 
-# two host devices so that sharding/vmap paths can be exercised on a CPU-only machine
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+# Two host devices, so that sharding/vmap paths can be exercised on a CPU-only machine; and LLVM's
+# optimisation passes off: the suite's time is XLA compilation (its programs run for milliseconds),
+# which this makes about 1.7x faster (measured on a 2-core CPU). The library and benchmarks keep the
+# default level.
+os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2 --xla_backend_optimization_level=0")
 
 import tempfile
 

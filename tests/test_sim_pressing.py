@@ -6,6 +6,7 @@ compiled once more.
 """
 
 import hashlib
+import os
 from importlib.metadata import version
 from pathlib import Path
 
@@ -33,11 +34,21 @@ RELAXATION = np.array([[0.15, 0.1], [0.1, 0.5]])
 # SHA-256 of the small set's arrays (seed 7) as the purely elastic simulator (the code before the
 # relaxation state existed) gave them on this project's CPU with these library versions.
 ELASTIC_VERSIONS = ("0.10.2", "4.0.1", "3.17.0", "cpu")
+# per XLA:CPU LLVM optimisation level (the suite runs at 0: conftest.py), which changes the bits; the
+# level-0 digests were recorded from the same program whose default-level digests still matched
 ELASTIC_DIGESTS = {
-    "x_true": "52781aa094f3b3259a262700b84fae5e6d9ef73f4cdd6a6fcb92729669c582fa",
-    "v_true": "3df2cfa7574f884a79fbce2198a45dd4914b2d3d9c2fa4b29a927ab2dfab3229",
-    "contact_force": "ee142a374089139219eb597021a15ad3e44e506c7c10d614744157633b04ae7a",
-    "force": "2c4cdf250e29598423c921594f431b8c36ffee197effcb1fbde65f69bdb48b8d",
+    "default": {
+        "x_true": "52781aa094f3b3259a262700b84fae5e6d9ef73f4cdd6a6fcb92729669c582fa",
+        "v_true": "3df2cfa7574f884a79fbce2198a45dd4914b2d3d9c2fa4b29a927ab2dfab3229",
+        "contact_force": "ee142a374089139219eb597021a15ad3e44e506c7c10d614744157633b04ae7a",
+        "force": "2c4cdf250e29598423c921594f431b8c36ffee197effcb1fbde65f69bdb48b8d",
+    },
+    "0": {
+        "x_true": "1e55bc2ec2ebbabcfbeb9cfa037159c585a717471f40da434d6590824f2df6d1",
+        "v_true": "406fe178a01574352521bd54413f5e6c2282b963d14b3b17ce61036c179113d6",
+        "contact_force": "47d2e261a4d3cd07d5d51d3e87a8a9bdd0e88302c1c1cec0406936763963eb07",
+        "force": "ba4eda23029706db39c22b2f5214b8d6bba16cbbca7fbad27224797ec6f9b51e",
+    },
 }
 
 
@@ -281,7 +292,8 @@ def test_without_relaxation_the_program_is_the_elastic_one(dataset, config, sim)
     here = (jax.__version__, mujoco.__version__, version("mujoco-mjx"), jax.default_backend())
     if here != ELASTIC_VERSIONS:
         pytest.skip(f"digests recorded with jax, mujoco, mujoco-mjx, backend = {ELASTIC_VERSIONS}, not {here}")
-    for name, digest in ELASTIC_DIGESTS.items():
+    level = "0" if "--xla_backend_optimization_level=0" in os.environ.get("XLA_FLAGS", "") else "default"
+    for name, digest in ELASTIC_DIGESTS[level].items():
         data = np.ascontiguousarray(getattr(dataset, name))
         assert hashlib.sha256(data.tobytes()).hexdigest() == digest, name
 
