@@ -136,7 +136,7 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_figure: bool) 
 
     validation: dict[str, dict] = {"alone": val_alone}
     tests: dict[str, dict] = {"alone": test_alone}
-    tuning, trajectory, loops = {}, {}, {}
+    tuning, trajectory, first_loop = {}, {}, None
     for name in config.models:
         fitted, rows, best = {}, [], None
         for n_rules, band in _candidates(config):
@@ -159,7 +159,7 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_figure: bool) 
         err = trajectory_error(policy.models, x[test], v[test], theta[test], mask[test], held_out, scene)
         trajectory[name] = err
         rec, tests[name] = with_partner(test_ep, policy, test_alone, f"operator C + {name}")
-        loops[name] = rec
+        first_loop = rec if first_loop is None else first_loop
         log(
             f"{name} ({rows[chosen]}): C success {tests[name]['success'].mean():.2f}, "
             f"within {config.time_limit_s:g} s {tests[name]['within_limit'].mean():.2f}"
@@ -174,7 +174,8 @@ def run_seed(config: PartnerConfig, scene: Scene, seed: int, keep_figure: bool) 
         "wall_s": time.perf_counter() - tic,
     }
     if keep_figure:
-        out["figure"] = _figure_data(trajectory[config.models[0]], held_out, loops[config.models[0]], config)
+        assert first_loop is not None  # config.models is never empty
+        out["figure"] = _figure_data(trajectory[config.models[0]], held_out, first_loop, config)
     return out
 
 

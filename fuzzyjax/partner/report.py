@@ -87,17 +87,17 @@ def condition_summary(per_seed: list[dict]) -> dict:
     return out
 
 
-def comparison(a: list[dict], b: list[dict]) -> dict:
-    """Condition ``a`` against ``b`` on the same episodes: per measure the paired difference of
-    the per-seed means (``a − b``; seeds where either is not finite left out), and McNemar's test
-    of the binary measures on the pooled episodes."""
+def comparison(a: list[dict], b: list[dict], measures=MEASURES, binary=BINARY) -> dict:
+    """Condition ``a`` against ``b`` on the same episodes: per measure of ``measures`` the paired
+    difference of the per-seed means (``a − b``; seeds where either is not finite left out), and
+    McNemar's test of the ``binary`` measures on the pooled episodes."""
     diffs = {}
-    for name in MEASURES:
+    for name in measures:
         va, vb = seed_values(a, name), seed_values(b, name)
         ok = np.isfinite(va) & np.isfinite(vb)
         diffs[name] = paired_difference(va[ok], vb[ok]) if ok.any() else None
     pooled = lambda runs, name: np.concatenate([np.asarray(m[name], bool) for m in runs])
-    tests = {name: mcnemar(pooled(a, name), pooled(b, name)) for name in BINARY}
+    tests = {name: mcnemar(pooled(a, name), pooled(b, name)) for name in binary}
     return {"differences": diffs, "mcnemar": tests}
 
 

@@ -27,10 +27,10 @@ import numpy as np
 import yaml
 
 from fuzzyjax.partner.config import PartnerConfig
+from fuzzyjax.partner.report import comparison
 from fuzzyjax.partner.tables import interval_cell, markdown_table, number
 from fuzzyjax.provenance import RUN_FILE, run_record, write_run, write_tables
 from fuzzyjax.schema import Config, ConfigError, apply_overrides, check, from_dict, load_yaml, to_dict
-from fuzzyjax.stats import mcnemar, paired_difference
 
 logger = logging.getLogger(__name__)
 
@@ -235,12 +235,10 @@ def against_first(first: dict, other: dict, condition: str) -> dict | None:
     ea, eb = a["test"][condition], b["test"][condition]
     if [len(x) for x in ea["within_limit"]] != [len(x) for x in eb["within_limit"]]:
         return None
-    pooled = lambda e: np.concatenate([np.asarray(x, bool) for x in e["within_limit"]])
-    # JSON keeps NaN as null: float conversion turns it back
-    effort = lambda e: np.array([np.nanmean(np.asarray(x, float)) for x in e["operator_effort_s"]])
-    ok = np.isfinite(effort(ea)) & np.isfinite(effort(eb))
-    diff = paired_difference(effort(ea)[ok], effort(eb)[ok]) if ok.any() else None
-    return {"mcnemar": mcnemar(pooled(ea), pooled(eb)), "effort": diff}
+    # per seed, the measures of its episodes (JSON's null for NaN reads back as NaN in comparison)
+    per_seed = lambda e: [{m: e[m][i] for m in ("within_limit", "operator_effort_s")} for i in range(len(a["seeds"]))]
+    comp = comparison(per_seed(ea), per_seed(eb), measures=("operator_effort_s",), binary=("within_limit",))
+    return {"mcnemar": comp["mcnemar"]["within_limit"], "effort": comp["differences"]["operator_effort_s"]}
 
 
 def points_markdown(done: list[tuple[dict, dict]]) -> str:
