@@ -74,9 +74,10 @@ class Partial:
         record = json.dumps({"fingerprint": self.key, "meta": meta}, default=lambda o: np.asarray(o).tolist()).encode()
         write_atomically(self.folder / f"{name}.json", lambda f: f.write(record))
 
-    def clear(self) -> None:
-        """Remove the folder: the run's outputs are written."""
-        shutil.rmtree(self.folder, ignore_errors=True)
+
+def clear(out_dir: Path) -> None:
+    """Remove ``out_dir``'s ``partial/`` folder: the run's outputs are written."""
+    shutil.rmtree(Path(out_dir) / FOLDER, ignore_errors=True)
 
 
 def device() -> str:

@@ -8,7 +8,7 @@ import pytest
 
 from fuzzyjax.force import protocols
 from fuzzyjax.force.config import CompareConfig, FewshotConfig
-from fuzzyjax.partial import Partial, fingerprint
+from fuzzyjax.partial import Partial, clear, fingerprint
 from fuzzyjax.schema import from_dict
 
 SIMULATE = "configs/pressing_small.yaml"
@@ -29,7 +29,7 @@ def test_a_model_is_kept_only_whole_and_for_its_own_fingerprint(tmp_path):
     assert store.load("kv") is None
     (tmp_path / "partial" / "kv.json").write_text("{")
     assert store.load("kv") is None and store.load("never") is None
-    store.clear()
+    clear(tmp_path)
     assert not (tmp_path / "partial").exists()
 
 

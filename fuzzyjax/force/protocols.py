@@ -29,7 +29,7 @@ from fuzzyjax.force.models import model_spec
 from fuzzyjax.force.report import COLUMNS, Presses
 from fuzzyjax.force.select import evaluate_selected
 from fuzzyjax.outputs import check_writable
-from fuzzyjax.partial import Partial, device, fingerprint
+from fuzzyjax.partial import Partial, clear, device, fingerprint
 from fuzzyjax.provenance import run_record, write_run, write_tables
 from fuzzyjax.schema import to_dict
 from fuzzyjax.sim.pressing.trials import Trials
@@ -160,7 +160,7 @@ def run_fewshot(cfg: FewshotConfig, command: str | None = None) -> list[dict]:
     if _writer():
         written = report.write_fewshot(out_dir, rows, timing, trial_errors, _presses(trials), selection)
         _finish(out_dir, "fewshot", start, command, written, timing)
-        store.clear()
+        clear(out_dir)
     return rows
 
 
@@ -233,7 +233,7 @@ def run_compare(cfg: CompareConfig, command: str | None = None) -> dict:
     if chosen:
         report.write_selection(out_dir, _selection(chosen, [{"seed": s} for s in range(cfg.seeds)]))
     _finish(out_dir, "compare", start, command, written, timing)
-    store.clear()
+    clear(out_dir)
     return results
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fuzzyjax.partial import Partial
+from fuzzyjax.partial import clear as clear_partial
 from fuzzyjax.partner.config import PartnerConfig
 from fuzzyjax.partner.measures import DEFINITIONS, MEASURES
 from fuzzyjax.partner.tables import partner_tables
@@ -305,5 +305,5 @@ def write_partner(out_dir: Path, run: dict, config: PartnerConfig, command: str 
     reused = run.get("reused", {})
     seconds, devices = ({k: r[key] for k, r in reused.items()} for key in ("seconds", "device"))
     files["run"] = write_run(out_dir, run_record("partner", run["wall_s"], command, tables, figures, seconds, devices))
-    Partial(out_dir, "").clear()
+    clear_partial(out_dir)
     return files
