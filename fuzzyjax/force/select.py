@@ -138,6 +138,7 @@ class _Folds(NamedTuple):
     val_weights: np.ndarray  # (R, trials * T) early-stopping weights
     held: list[tuple[int, np.ndarray]]  # per fit: (point, held-out trials (trials,))
     keys: jax.Array  # (R,)
+    points: int  # P, the sweep points the fits belong to
 
 
 def _cv_folds(train_masks, levels, keys, sel: ForceSelectConfig, t: int) -> _Folds:
@@ -152,7 +153,7 @@ def _cv_folds(train_masks, levels, keys, sel: ForceSelectConfig, t: int) -> _Fol
             rows_v.append(np.repeat(val.astype(np.float32), t))
             held.append((p, fold == f))
             row_keys.append(jax.random.fold_in(keys[p], f))
-    return _Folds(np.stack(rows_w), np.stack(rows_v), held, jax.numpy.stack(row_keys))
+    return _Folds(np.stack(rows_w), np.stack(rows_v), held, jax.numpy.stack(row_keys), len(train_masks))
 
 
 def _groups(cands: list[ModelSpec], rules: list[np.ndarray]) -> dict[ModelSpec, list[tuple[int, int]]]:
@@ -181,7 +182,7 @@ def _cv_mse(cands: list[ModelSpec], z, u, y, folds: _Folds, rules: list[np.ndarr
     sharing a program are one call."""
     trials, t, _ = z.shape
     flat = lambda a: np.asarray(a).reshape(trials * t, -1)
-    weights, val_weights, held, row_keys = folds
+    weights, val_weights, held, row_keys, points = folds
     err = np.zeros((len(cands), len(held), trials))
     groups = _groups(cands, rules)
     for g, (shared, members) in enumerate(groups.items()):
@@ -212,7 +213,6 @@ def _cv_mse(cands: list[ModelSpec], z, u, y, folds: _Folds, rules: list[np.ndarr
         pred = to_host(predict_many(shared.config, params, flat(z), signal, batch_size=batch_size, devices=devices))
         err[which, rows] = np.square(pred.reshape(len(rows), trials, t, -1) - np.asarray(y)[None]).mean(-1).sum(-1)
         _release_programs()
-    points = max(p for p, _ in held) + 1
     sse, count = np.zeros((len(cands), points)), np.zeros(points)
     for row, (p, trial_sel) in enumerate(held):
         sse[:, p] += err[:, row, trial_sel].sum(-1)
