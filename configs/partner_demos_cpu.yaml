@@ -4,7 +4,7 @@
 # each, so every point runs the same episodes of operator C (table study_points pairs them).
 # Fixed before the run: at each point IT2 against type-1 on completion within the limit, McNemar's
 # exact two-sided test on the pooled episodes (table study_paired), read with Holm's correction over
-# the five points at 5 %. About 70 minutes on a 2-core CPU.
+# the five points at 5 %. 22 minutes on a 2-core AMD EPYC.
 base: configs/partner.yaml
 set:
   - models=[it2pfmbl, pfmb, ts]

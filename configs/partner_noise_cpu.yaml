@@ -5,7 +5,7 @@
 # default 2 mm is the 60-demonstration point of configs/partner_demos_cpu.yaml, the same episodes).
 # Fixed before the run: at each noise level IT2 against type-1 on completion within the limit,
 # McNemar's exact two-sided test on the pooled episodes (table study_paired), with Holm's correction
-# over the two levels at 5 %. About 45 minutes on a 2-core CPU.
+# over the two levels at 5 %. 19 minutes on a 2-core AMD EPYC.
 base: configs/partner.yaml
 set:
   - models=[it2pfmbl, pfmb, ts]
