@@ -1,6 +1,7 @@
 """``python -m benchmarks`` runs end to end at the tiny size and writes the table (no timing checks)."""
 
 import csv
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -131,3 +132,42 @@ def test_pyit2fls_tsk_agrees_with_fuzzyjax_km(x64):
     lo, hi, y = (a.astype(np.float64) for a in problems.random_intervals(200, 7))
     y_l, y_r = karnik_mendel(lo, hi, y)
     np.testing.assert_allclose(pyref.km_intervals(lo, hi, y), np.stack([y_l, y_r], 1), rtol=1e-12, atol=1e-12)
+
+
+def test_programs_times_each_program_as_jax_logs_it(tmp_path):
+    out = tmp_path / "programs.csv"
+    # JAX's own log of each XLA compilation is the reference for the per-program seconds
+    env = {"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT), "JAX_LOG_COMPILES": "1"}
+    env["FUZZYJAX_COMPILATION_CACHE"] = "off"
+    command = ["simulate", "configs/pressing_small.yaml", "--out", str(tmp_path / "d.npz")]
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.programs", "--csv", str(out), "--", *command],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    logged = {}
+    for name, seconds in re.findall(r"Finished XLA compilation of (\S+) in ([0-9.e-]+) sec", proc.stderr):
+        key = name.removeprefix("jit(").removesuffix(")")
+        logged[key] = logged.get(key, 0.0) + float(seconds)
+    with open(out) as f:
+        rows = {r["program"]: r for r in csv.DictReader(f)}
+    compiled = {name: float(r["compile_s"]) for name, r in rows.items() if int(r["builds"])}
+    assert compiled.keys() == logged.keys()
+    for name, seconds in logged.items():
+        assert compiled[name] == pytest.approx(seconds, abs=2e-3), name
+    line = re.search(r"; ([0-9.]+) s of the process's ([0-9.]+) s", proc.stderr)
+    assert line, proc.stderr[-2000:]
+    built, wall = map(float, line.groups())
+    assert built == pytest.approx(sum(float(r["total_s"]) for r in rows.values()), abs=0.1) and built < wall
+
+
+def test_programs_needs_the_separator():
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.programs", "simulate"], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 2 and "usage" in proc.stderr
