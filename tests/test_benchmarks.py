@@ -171,3 +171,21 @@ def test_programs_needs_the_separator():
         [sys.executable, "-m", "benchmarks.programs", "simulate"], cwd=ROOT, capture_output=True, text=True, check=False
     )
     assert proc.returncode == 2 and "usage" in proc.stderr
+
+
+def test_a_cpu_fit_is_bit_equal_from_one_process_to_the_next():
+    def run():
+        proc = subprocess.run(
+            [sys.executable, "-m", "benchmarks.repeat_fit", "pfmb"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=True,
+            env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT)},
+        )
+        return re.search(r"pfmb: cpu params sha256 ([0-9a-f]{16})", proc.stdout)
+
+    first, second = run(), run()
+    assert first and second
+    assert first.group(1) == second.group(1)
