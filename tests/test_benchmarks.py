@@ -16,19 +16,23 @@ from benchmarks.table import COLUMNS
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.slow
-def test_entry_point_tiny_writes_every_workload(tmp_path):
-    out = tmp_path / "bench.csv"
-    # a subprocess: the benchmark must work as users start it (own JAX runtime, one CPU device)
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks", "--size", "tiny", "--out", str(out)],
+def python_m(*args: str, **env: str) -> subprocess.CompletedProcess:
+    """``python -m ARGS`` as users start it: its own JAX runtime, one CPU device; ``env`` added."""
+    return subprocess.run(
+        [sys.executable, "-m", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=300,
         check=False,
-        env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT)},
+        env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT), **env},
     )
+
+
+@pytest.mark.slow
+def test_entry_point_tiny_writes_every_workload(tmp_path):
+    out = tmp_path / "bench.csv"
+    proc = python_m("benchmarks", "--size", "tiny", "--out", str(out))
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "load average" in proc.stdout and "wall_s" in proc.stdout
     with open(out) as f:
@@ -78,14 +82,7 @@ def test_hybrid_peer_starts_from_anfis_toolboxs_own_model():
 
 
 def test_only_rejects_unknown_workload():
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks", "--only", "inference,nope"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    proc = python_m("benchmarks", "--only", "inference,nope")
     assert proc.returncode == 2 and "nope" in proc.stderr
 
 
@@ -137,17 +134,9 @@ def test_pyit2fls_tsk_agrees_with_fuzzyjax_km(x64):
 def test_programs_times_each_program_as_jax_logs_it(tmp_path):
     out = tmp_path / "programs.csv"
     # JAX's own log of each XLA compilation is the reference for the per-program seconds
-    env = {"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT), "JAX_LOG_COMPILES": "1"}
-    env["FUZZYJAX_COMPILATION_CACHE"] = "off"
     command = ["simulate", "configs/pressing_small.yaml", "--out", str(tmp_path / "d.npz")]
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.programs", "--csv", str(out), "--", *command],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-        env=env,
+    proc = python_m(
+        "benchmarks.programs", "--csv", str(out), "--", *command, JAX_LOG_COMPILES="1", FUZZYJAX_COMPILATION_CACHE="off"
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     logged = {}
@@ -167,23 +156,14 @@ def test_programs_times_each_program_as_jax_logs_it(tmp_path):
 
 
 def test_programs_needs_the_separator():
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.programs", "simulate"], cwd=ROOT, capture_output=True, text=True, check=False
-    )
+    proc = python_m("benchmarks.programs", "simulate")
     assert proc.returncode == 2 and "usage" in proc.stderr
 
 
 def test_a_cpu_fit_is_bit_equal_from_one_process_to_the_next():
     def run():
-        proc = subprocess.run(
-            [sys.executable, "-m", "benchmarks.repeat_fit", "pfmb"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=300,
-            check=True,
-            env={"JAX_PLATFORMS": "cpu", "PATH": "", "PYTHONPATH": str(ROOT)},
-        )
+        proc = python_m("benchmarks.repeat_fit", "pfmb")
+        assert proc.returncode == 0, proc.stderr[-3000:]
         return re.search(r"pfmb: cpu params sha256 ([0-9a-f]{16})", proc.stdout)
 
     first, second = run(), run()
