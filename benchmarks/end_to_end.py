@@ -318,13 +318,14 @@ def fit(size: dict) -> Iterator[dict]:
     yield row
 
 
-def compile_fit(size: dict) -> Iterator[dict]:
-    from fuzzyjax.fit import fit_point
+def fewshot_fit_points(n: int, models):
+    """``(name, spec, args)`` per model of ``configs/fewshot.yaml`` (its fixed settings): one sweep
+    point's :func:`fuzzyjax.fit.fit_point` arguments ``(z, y, u, weights, val_weights, key)`` on
+    ``n`` random samples, seeded, the same for every caller."""
     from fuzzyjax.force.config import FewshotConfig
     from fuzzyjax.force.models import model_spec
     from fuzzyjax.schema import load_config
 
-    n, models = size["compile"]
     cfg = load_config(FewshotConfig, ROOT / "configs" / "fewshot.yaml")
     rng = np.random.default_rng(0)
     z, y = rng.normal(size=(n, 9)).astype(np.float32), rng.normal(size=(n, 3)).astype(np.float32)
@@ -332,7 +333,15 @@ def compile_fit(size: dict) -> Iterator[dict]:
     for name in models:
         spec = model_spec(name, cfg.fit)
         u = rng.normal(size=(n, len(spec.columns(3)))).astype(np.float32)
-        args = specs((z, y, u, w, np.zeros_like(w), jax.random.key(0)))
+        yield name, spec, (z, y, u, w, np.zeros_like(w), jax.random.key(0))
+
+
+def compile_fit(size: dict) -> Iterator[dict]:
+    from fuzzyjax.fit import fit_point
+
+    n, models = size["compile"]
+    for name, spec, point in fewshot_fit_points(n, models):
+        args = specs(point)
         compiled, seconds = compile_aot(functools.partial(fit_point, config=spec.config), *args)
         lines = compiled.as_text().count("\n")
         yield new_row(

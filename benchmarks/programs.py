@@ -34,17 +34,17 @@ COLUMNS = ("program", "builds", "trace_s", "lower_s", "compile_s", "total_s")
 
 
 def _program(name: str) -> str:
-    # tracing names the function, lowering and compiling its module: jit(f), or jit_f in older JAX
-    match = re.fullmatch(r"jit\((.*)\)|jit_(.*)", name)
-    return next(g for g in match.groups() if g is not None) if match else name
+    # tracing names the function, lowering and compiling its module, jit(f)
+    match = re.fullmatch(r"jit\((.*)\)", name)
+    return match.group(1) if match else name
 
 
 class ProgramTimes(CompileTime):
     """:class:`CompileTime` that also keeps each event's program name."""
 
     def _record(self, event: str, duration: float, **kw):
+        super()._record(event, duration, **kw)
         if event in self.EVENTS:
-            self.events.append((time.perf_counter(), duration))
             self.named.append((event, str(kw.get("fun_name", "?")), duration))
 
     def __enter__(self):

@@ -18,7 +18,7 @@ import sys
 import jax
 import numpy as np
 
-from benchmarks.end_to_end import ROOT
+from benchmarks.end_to_end import fewshot_fit_points
 
 N_SAMPLES = 2000
 
@@ -31,21 +31,11 @@ def params_hash(params) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     from fuzzyjax.fit import fit_point
-    from fuzzyjax.force.config import FewshotConfig
-    from fuzzyjax.force.models import model_spec
-    from fuzzyjax.schema import load_config
 
     names = (sys.argv[1:] if argv is None else argv) or ["pfmb", "it2pfmbl"]
-    cfg = load_config(FewshotConfig, ROOT / "configs" / "fewshot.yaml")
-    rng = np.random.default_rng(0)
-    z = rng.normal(size=(N_SAMPLES, 9)).astype(np.float32)
-    y = rng.normal(size=(N_SAMPLES, 3)).astype(np.float32)
-    w = np.ones(N_SAMPLES, np.float32)
-    for name in names:
-        spec = model_spec(name, cfg.fit)
-        u = rng.normal(size=(N_SAMPLES, len(spec.columns(3)))).astype(np.float32)
-        fit = jax.jit(functools.partial(fit_point, config=spec.config))
-        params, _ = fit(z, y, u, w, np.zeros_like(w), jax.random.key(0))
+    # the compile benchmark's inputs (python -m benchmarks --only compile)
+    for name, spec, point in fewshot_fit_points(N_SAMPLES, names):
+        params, _ = jax.jit(functools.partial(fit_point, config=spec.config))(*point)
         print(f"{name}: {jax.default_backend()} params sha256 {params_hash(params)}", flush=True)
     return 0
 
